@@ -1,0 +1,9 @@
+"""Finite elements: quadrature, sections, the FFR 3D Rayleigh beam and its body terms."""
+
+from . import ffr as ffr
+from .beam import Beam as Beam
+from .ffr import BodyInertia as BodyInertia
+from .quadrature import gauss_legendre as gauss_legendre
+from .reference import REFERENCE_CONDITIONS as REFERENCE_CONDITIONS
+from .reference import kept_dofs as kept_dofs
+from .section import BeamSection as BeamSection

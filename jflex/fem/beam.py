@@ -1,0 +1,354 @@
+"""The FFR 3D Rayleigh beam: kinematics, foreshortening and body-level terms.
+
+Body frame: origin at the beam's root, x along the undeformed centre line, y and z the
+principal axes of the sections. A material point (x, y, z) moves to (paper eq. 2.8)
+
+    u_G = (x + u0 - y v0' - z w0' + u_s,  y + v0 - z phi,  z + w0 + y phi)
+
+with the Mayo-Dominguez foreshortening ``u_s(x) = -1/2 int_0^x (v0'^2 + w0'^2) ds``
+accumulated over all elements between the root and the point (paper eqs. 2.9-2.12).
+Everything is evaluated by Gauss quadrature, vmapped over elements and points: no Python
+loop over elements is traced, so compile time does not grow with the element count.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from .._math import rot_123
+from . import ffr
+from .quadrature import gauss_legendre
+from .reference import kept_dofs
+from .section import BeamSection, check_positive
+from .shape import N_ELEM_DOF, N_NODE_DOF, centerline_derivatives
+
+FORMULATIONS = ("linear", "nonlinear")
+# inner rule for the partial foreshortening integral: integrand degree 4 -> 3 points exact
+_INNER_XI, _INNER_W = gauss_legendre(3)
+
+
+class Beam(eqx.Module):
+    """A straight FFR beam of `n_elements` 2-node 3D Rayleigh elements.
+
+    **Arguments:**
+    - `length`: L [m] (a JAX scalar: differentiable).
+    - `section`: a :class:`BeamSection`, or a sequence of them with `section_of_element`.
+    - `n_elements`: number of elements (static).
+    - `reference`: reference condition fixing the body frame: ``"clamped-free"`` (root node
+      fixed, cantilever frame) or ``"pinned-pinned"`` (chord frame: u, v, w, theta_x zero at
+      the root, v, w zero at the tip).
+    - `formulation`: ``"nonlinear"`` keeps the foreshortening term (geometric stiffening),
+      ``"linear"`` drops it.
+    - `rotary_inertia`: True = Rayleigh beam (rotary inertia of the bending sections);
+      False = Euler-Bernoulli (no bending rotary inertia; torsional inertia kept). Section
+      integrals use the 4-point rule (+-a, 0), (0, +-b), exact for both.
+    - `quadrature_order`: Gauss points per element along x (6 integrates every term exactly).
+    - `element_fractions`: element lengths as fractions of L (default uniform; static).
+    - `damping_mass`, `damping_stiffness`: Rayleigh damping ``-(a M_ff + b K_f) q_f_dot``.
+    """
+
+    length: Float[Array, ""]
+    sections: tuple[BeamSection, ...]
+    damping_mass: Float[Array, ""]
+    damping_stiffness: Float[Array, ""]
+    n_elements: int = eqx.field(static=True)
+    section_of_element: tuple[int, ...] = eqx.field(static=True)
+    element_fractions: tuple[float, ...] = eqx.field(static=True)
+    reference: str = eqx.field(static=True)
+    formulation: str = eqx.field(static=True)
+    rotary_inertia: bool = eqx.field(static=True)
+    quadrature_order: int = eqx.field(static=True)
+
+    def __init__(
+        self,
+        length: ArrayLike,
+        section: BeamSection | Sequence[BeamSection],
+        n_elements: int,
+        *,
+        reference: Literal["clamped-free", "pinned-pinned"] = "clamped-free",
+        formulation: Literal["linear", "nonlinear"] = "nonlinear",
+        rotary_inertia: bool = True,
+        quadrature_order: int = 6,
+        section_of_element: Sequence[int] | None = None,
+        element_fractions: Sequence[float] | None = None,
+        damping_mass: ArrayLike = 0.0,
+        damping_stiffness: ArrayLike = 0.0,
+    ):
+        if isinstance(n_elements, bool) or not isinstance(n_elements, int | np.integer):
+            raise ValueError(f"Beam: n_elements must be an integer >= 1, got {n_elements!r}")
+        if n_elements < 1:
+            raise ValueError(f"Beam: n_elements must be >= 1, got {n_elements}")
+        check_positive("length", length, "Beam:")
+        if formulation not in FORMULATIONS:
+            raise ValueError(
+                f"Beam: unknown formulation {formulation!r}; choose one of {FORMULATIONS}"
+            )
+        kept_dofs(reference, int(n_elements))  # validates the name
+        sections = (section,) if isinstance(section, BeamSection) else tuple(section)
+        if not sections or not all(isinstance(s, BeamSection) for s in sections):
+            raise ValueError("Beam: section must be a BeamSection or a sequence of them")
+        if section_of_element is None:
+            if len(sections) not in (1, n_elements):
+                raise ValueError(
+                    f"Beam: {len(sections)} sections for {n_elements} elements; pass "
+                    "section_of_element to say which element uses which section"
+                )
+            section_of_element = [0] * n_elements if len(sections) == 1 else range(n_elements)
+        section_of_element = tuple(int(i) for i in section_of_element)
+        if len(section_of_element) != n_elements or not all(
+            0 <= i < len(sections) for i in section_of_element
+        ):
+            raise ValueError(
+                f"Beam: section_of_element must list {n_elements} indices into the "
+                f"{len(sections)} sections, got {section_of_element}"
+            )
+        if element_fractions is None:
+            element_fractions = [1.0 / n_elements] * n_elements
+        fr = np.asarray(element_fractions, dtype=float)
+        if fr.shape != (n_elements,) or np.any(fr <= 0) or abs(fr.sum() - 1.0) > 1e-12:
+            raise ValueError(
+                "Beam: element_fractions must be n_elements positive numbers summing to 1"
+            )
+        gauss_legendre(quadrature_order)
+        for name, val in (("damping_mass", damping_mass), ("damping_stiffness", damping_stiffness)):
+            try:
+                if float(val) < 0:
+                    raise ValueError(f"Beam: {name} must be >= 0, got {val}")
+            except TypeError:
+                pass
+        self.length = jnp.asarray(length, dtype=float)
+        self.sections = sections
+        self.damping_mass = jnp.asarray(damping_mass, dtype=float)
+        self.damping_stiffness = jnp.asarray(damping_stiffness, dtype=float)
+        self.n_elements = int(n_elements)
+        self.section_of_element = section_of_element
+        self.element_fractions = tuple(float(f) for f in fr)
+        self.reference = reference
+        self.formulation = formulation
+        self.rotary_inertia = bool(rotary_inertia)
+        self.quadrature_order = int(quadrature_order)
+
+    # ------------------------------------------------------------------ layout (static)
+    @property
+    def n_nodes(self) -> int:
+        return self.n_elements + 1
+
+    @property
+    def kept(self) -> np.ndarray:
+        """Indices of the nodal coordinates kept as elastic coordinates (B2 of paper 2.3)."""
+        return kept_dofs(self.reference, self.n_elements)
+
+    @property
+    def n_coords(self) -> int:
+        """Number of elastic coordinates nf."""
+        return int(self.kept.size)
+
+    def locate(self, x_fraction: float) -> tuple[int, float]:
+        """Element index and local coordinate xi in [0, 1] of the point at x = fraction * L."""
+        f = float(x_fraction)
+        if not (0.0 <= f <= 1.0):
+            raise ValueError(f"point at {f} L lies outside the beam (0 <= x <= L)")
+        bounds = np.concatenate([[0.0], np.cumsum(self.element_fractions)])
+        e = int(min(np.searchsorted(bounds, f, side="right") - 1, self.n_elements - 1))
+        xi = (f - bounds[e]) / self.element_fractions[e]
+        return e, float(min(max(xi, 0.0), 1.0))
+
+    # ------------------------------------------------------------------ element data
+    def element_lengths(self) -> Float[Array, " ne"]:
+        return self.length * jnp.asarray(self.element_fractions)
+
+    def element_starts(self) -> Float[Array, " ne"]:
+        fr = np.concatenate([[0.0], np.cumsum(self.element_fractions)[:-1]])
+        return self.length * jnp.asarray(fr)
+
+    def element_sections(self) -> BeamSection:
+        """The section of every element, stacked: each field has shape (ne,)."""
+        stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *self.sections)
+        idx = np.asarray(self.section_of_element)
+        return jax.tree.map(lambda a: a[idx], stacked)
+
+    def nodal(self, q_f: Float[Array, " nf"]) -> Float[Array, "nn 6"]:
+        """All nodal coordinates ``q_n = B2 q_f`` as (n_nodes, 6)."""
+        full = jnp.zeros(N_NODE_DOF * self.n_nodes, dtype=q_f.dtype).at[self.kept].set(q_f)
+        return full.reshape(self.n_nodes, N_NODE_DOF)
+
+    def element_dofs(self, q_f: Float[Array, " nf"]) -> Float[Array, "ne 12"]:
+        qn = self.nodal(q_f)
+        return jnp.concatenate([qn[:-1], qn[1:]], axis=1)
+
+    # ------------------------------------------------------------------ foreshortening
+    def _partial_shortening(self, d, l, xi):
+        """-1/2 int_0^xi (v0'^2 + w0'^2) l ds inside one element (exact: 3-point rule)."""
+
+        def integrand(s):
+            _, S1, _ = centerline_derivatives(s, l)
+            dv, dw = S1[1] @ d, S1[2] @ d
+            return dv**2 + dw**2
+
+        vals = jax.vmap(integrand)(xi * _INNER_XI)
+        return -0.5 * l * xi * jnp.dot(_INNER_W, vals)
+
+    def shortening_before(self, q_f: Float[Array, " nf"]) -> Float[Array, " ne"]:
+        """Foreshortening accumulated by the elements before each element (paper Fig. 2)."""
+        d = self.element_dofs(q_f)
+        l = self.element_lengths()
+        per_elem = jax.vmap(lambda de, le: self._partial_shortening(de, le, 1.0))(d, l)
+        return jnp.cumsum(per_elem) - per_elem
+
+    # ------------------------------------------------------------------ kinematics
+    def _section_points(self, sec: BeamSection):
+        """Section offsets (ns, 2) and area fractions (ns,) of the section rule."""
+        a = jnp.sqrt(2.0 * sec.Iz / sec.A)
+        b = jnp.sqrt(2.0 * sec.Iy / sec.A)
+        z = jnp.zeros_like(a)
+        yz = jnp.stack([jnp.stack([a, z]), jnp.stack([-a, z]), jnp.stack([z, b]), jnp.stack([z, -b])])
+        return yz, jnp.full(4, 0.25)
+
+    def _point_position(self, d, l, x0, us0, xi, y, z):
+        """u_G of the material point (xi in the element, section offset y, z)."""
+        S0, S1, _ = centerline_derivatives(xi, l)
+        u0, v0, w0, ph = S0 @ d
+        dv, dw = S1[1] @ d, S1[2] @ d
+        if self.formulation == "nonlinear":
+            us = us0 + self._partial_shortening(d, l, xi)
+        else:
+            us = 0.0
+        x = x0 + xi * l
+        # Euler-Bernoulli drops the sections' elastic rotation from the axial field (no
+        # rotary inertia of bending); torsional and rigid-body inertia of the section stay.
+        tilt = (y * dv + z * dw) if self.rotary_inertia else 0.0
+        return jnp.stack([x + u0 - tilt + us, y + v0 - z * ph, z + w0 + y * ph])
+
+    def points(self, q_f: Float[Array, " nf"]) -> Float[Array, "P 3"]:
+        """Body-frame positions u_G of all quadrature mass points."""
+        xg, _ = gauss_legendre(self.quadrature_order)
+        d = self.element_dofs(q_f)
+        l, x0 = self.element_lengths(), self.element_starts()
+        if self.formulation == "nonlinear":
+            us0 = self.shortening_before(q_f)
+        else:
+            us0 = jnp.zeros(self.n_elements)
+        secs = self.element_sections()
+
+        def per_element(de, le, xe, ue, sec):
+            yz, _ = self._section_points(sec)
+
+            def per_gauss(xi):
+                return jax.vmap(lambda p: self._point_position(de, le, xe, ue, xi, p[0], p[1]))(yz)
+
+            return jax.vmap(per_gauss)(jnp.asarray(xg))
+
+        pts = jax.vmap(per_element)(d, l, x0, us0, secs)  # (ne, ng, ns, 3)
+        return pts.reshape(-1, 3)
+
+    def point_masses(self) -> Float[Array, " P"]:
+        """Masses [kg] of the quadrature mass points (same order as :meth:`points`)."""
+        _, wg = gauss_legendre(self.quadrature_order)
+        secs = self.element_sections()
+        l = self.element_lengths()
+
+        def per_element(le, sec):
+            _, frac = self._section_points(sec)
+            return sec.rho * sec.A * le * jnp.outer(jnp.asarray(wg), frac)
+
+        return jax.vmap(per_element)(l, secs).reshape(-1)
+
+    def displacement_at(self, q_f: Float[Array, " nf"], x_fraction: float) -> Float[Array, "3"]:
+        """Body-frame position u_G of the centre-line point at x = fraction * L."""
+        e, xi = self.locate(x_fraction)
+        d = self.element_dofs(q_f)[e]
+        l, x0 = self.element_lengths()[e], self.element_starts()[e]
+        us0 = self.shortening_before(q_f)[e] if self.formulation == "nonlinear" else 0.0
+        return self._point_position(d, l, x0, us0, xi, 0.0, 0.0)
+
+    def rotation_at(self, q_f: Float[Array, " nf"], x_fraction: float) -> Float[Array, "3"]:
+        """Small cross-section rotations (theta_x, theta_y, theta_z) = (phi, -w0', v0')."""
+        e, xi = self.locate(x_fraction)
+        d = self.element_dofs(q_f)[e]
+        S0, S1, _ = centerline_derivatives(xi, self.element_lengths()[e])
+        return jnp.stack([S0[3] @ d, -(S1[2] @ d), S1[1] @ d])
+
+    def marker_frame(self, q_f: Float[Array, " nf"], x_fraction: float):
+        """Position u_P (3,) and rotation A_P (3, 3) of a marker on the centre line, in the
+        body frame; A_P from the small rotations by the 1-2-3 sequence (paper 3.7)."""
+        return self.displacement_at(q_f, x_fraction), rot_123(self.rotation_at(q_f, x_fraction))
+
+    # ------------------------------------------------------------------ body terms
+    def inertia(self, q_f: Float[Array, " nf"]) -> ffr.BodyInertia:
+        """Mass integrals (mass, first moment, inertia tensor, N-integrals, M_ff) at q_f."""
+        u = self.points(q_f)
+        N = jax.jacfwd(self.points)(q_f)
+        return ffr.inertia_from_points(u, N, self.point_masses())
+
+    def mass_matrix(self, A: Float[Array, "3 3"], q_f: Float[Array, " nf"]) -> Float[Array, "n n"]:
+        """Body mass matrix (6 + nf, 6 + nf) in ``[R_dot, omega, q_f_dot]`` (paper 2.23)."""
+        return ffr.mass_matrix(A, self.inertia(q_f))
+
+    def quadratic_velocity(self, A, omega, q_f, q_f_dot) -> Float[Array, " n"]:
+        """Quadratic velocity vector Q_v (6 + nf,) (paper 2.26)."""
+        u, udot = jax.jvp(self.points, (q_f,), (q_f_dot,))
+        uddot0 = jax.jvp(lambda q: jax.jvp(self.points, (q,), (q_f_dot,))[1], (q_f,), (q_f_dot,))[1]
+        N = jax.jacfwd(self.points)(q_f)
+        return ffr.quadratic_velocity_from_points(
+            A, omega, u, N, udot, uddot0, self.point_masses()
+        )
+
+    def gravity_force(self, A, g, q_f) -> Float[Array, " n"]:
+        """Generalized gravity Q_g (6 + nf,) for the global gravity vector g (paper 2.28)."""
+        return ffr.gravity_force(A, jnp.asarray(g, dtype=float), self.inertia(q_f))
+
+    def point_force(self, A, force, q_f, x_fraction: float) -> Float[Array, " n"]:
+        """Generalized force (6 + nf,) of a global force [N] at the centre-line point x."""
+        u_p = self.displacement_at(q_f, x_fraction)
+        N_p = jax.jacfwd(lambda q: self.displacement_at(q, x_fraction))(q_f)
+        return ffr.point_force(A, jnp.asarray(force, dtype=float), u_p, N_p)
+
+    # ------------------------------------------------------------------ elasticity
+    def _element_strain_energy(self, d, l, sec: BeamSection):
+        xg, wg = gauss_legendre(max(2, self.quadrature_order))
+
+        def density(xi):
+            _, S1, S2 = centerline_derivatives(xi, l)
+            du, dph = S1[0] @ d, S1[3] @ d
+            ddv, ddw = S2[1] @ d, S2[2] @ d
+            return sec.E * sec.A * du**2 + sec.E * sec.Iz * ddv**2 + sec.E * sec.Iy * ddw**2 + (
+                sec.G * sec.J * dph**2
+            )
+
+        return 0.5 * l * jnp.dot(jnp.asarray(wg), jax.vmap(density)(jnp.asarray(xg)))
+
+    def strain_energy(self, q_f: Float[Array, " nf"]) -> Float[Array, ""]:
+        """U = 1/2 int (EA u0'^2 + EIz v0''^2 + EIy w0''^2 + GJ phi'^2) dx [J] (paper 2.32)."""
+        d = self.element_dofs(q_f)
+        e = jax.vmap(self._element_strain_energy)(d, self.element_lengths(), self.element_sections())
+        return jnp.sum(e)
+
+    def element_stiffness(self) -> Float[Array, "ne 12 12"]:
+        """Element stiffness matrices, the Hessians of the element strain energies."""
+        z = jnp.zeros(N_ELEM_DOF)
+        hess = jax.hessian(self._element_strain_energy)
+        return jax.vmap(lambda l, s: hess(z, l, s))(self.element_lengths(), self.element_sections())
+
+    def stiffness(self) -> Float[Array, "nf nf"]:
+        """Constant elastic stiffness K_f (nf, nf) of the elastic coordinates."""
+        ke = self.element_stiffness()
+        idx = N_NODE_DOF * np.arange(self.n_elements)[:, None] + np.arange(N_ELEM_DOF)[None, :]
+        n = N_NODE_DOF * self.n_nodes
+        K = jnp.zeros((n, n)).at[idx[:, :, None], idx[:, None, :]].add(ke)
+        k = self.kept
+        return K[np.ix_(k, k)]
+
+    def damping(self, q_f: Float[Array, " nf"]) -> Float[Array, "nf nf"]:
+        """Rayleigh damping matrix ``a M_ff(q_f) + b K_f``."""
+        return self.damping_mass * self.inertia(q_f).M_ff + self.damping_stiffness * self.stiffness()
+
+    def mass(self) -> Float[Array, ""]:
+        """Total mass [kg]."""
+        return jnp.sum(self.point_masses())
