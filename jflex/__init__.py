@@ -11,6 +11,17 @@ import jax as _jax
 if _os.environ.get("JFLEX_FLOAT32", "0") != "1":
     _jax.config.update("jax_enable_x64", True)
 
+from . import examples as examples  # noqa: E402
 from . import fem as fem  # noqa: E402
+from . import mbs as mbs  # noqa: E402
+from . import solvers as solvers  # noqa: E402
+from ._results import RESULTS as RESULTS  # noqa: E402
+from ._results import SimulationError as SimulationError  # noqa: E402
+from .fem import Beam as Beam  # noqa: E402
+from .fem import BeamSection as BeamSection  # noqa: E402
+from .mbs import Model as Model  # noqa: E402
+from .simulate import simulate as simulate  # noqa: E402
+from .solution import Solution as Solution  # noqa: E402
+from .solvers import static_equilibrium as static_equilibrium  # noqa: E402
 
 __version__ = "0.1.0"

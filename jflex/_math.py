@@ -27,19 +27,25 @@ def vee(m: Float[Array, "3 3"]) -> Float[Array, "3"]:
 def rot_x(a):
     c, s = jnp.cos(a), jnp.sin(a)
     one, zero = jnp.ones_like(a), jnp.zeros_like(a)
-    return jnp.stack([jnp.stack([one, zero, zero]), jnp.stack([zero, c, -s]), jnp.stack([zero, s, c])])
+    return jnp.stack(
+        [jnp.stack([one, zero, zero]), jnp.stack([zero, c, -s]), jnp.stack([zero, s, c])]
+    )
 
 
 def rot_y(a):
     c, s = jnp.cos(a), jnp.sin(a)
     one, zero = jnp.ones_like(a), jnp.zeros_like(a)
-    return jnp.stack([jnp.stack([c, zero, s]), jnp.stack([zero, one, zero]), jnp.stack([-s, zero, c])])
+    return jnp.stack(
+        [jnp.stack([c, zero, s]), jnp.stack([zero, one, zero]), jnp.stack([-s, zero, c])]
+    )
 
 
 def rot_z(a):
     c, s = jnp.cos(a), jnp.sin(a)
     one, zero = jnp.ones_like(a), jnp.zeros_like(a)
-    return jnp.stack([jnp.stack([c, -s, zero]), jnp.stack([s, c, zero]), jnp.stack([zero, zero, one])])
+    return jnp.stack(
+        [jnp.stack([c, -s, zero]), jnp.stack([s, c, zero]), jnp.stack([zero, zero, one])]
+    )
 
 
 def rot_123(theta: Float[Array, "3"]) -> Float[Array, "3 3"]:

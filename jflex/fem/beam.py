@@ -208,7 +208,9 @@ class Beam(eqx.Module):
         a = jnp.sqrt(2.0 * sec.Iz / sec.A)
         b = jnp.sqrt(2.0 * sec.Iy / sec.A)
         z = jnp.zeros_like(a)
-        yz = jnp.stack([jnp.stack([a, z]), jnp.stack([-a, z]), jnp.stack([z, b]), jnp.stack([z, -b])])
+        yz = jnp.stack(
+            [jnp.stack([a, z]), jnp.stack([-a, z]), jnp.stack([z, b]), jnp.stack([z, -b])]
+        )
         return yz, jnp.full(4, 0.25)
 
     def _point_position(self, d, l, x0, us0, xi, y, z):
@@ -296,9 +298,7 @@ class Beam(eqx.Module):
         u, udot = jax.jvp(self.points, (q_f,), (q_f_dot,))
         uddot0 = jax.jvp(lambda q: jax.jvp(self.points, (q,), (q_f_dot,))[1], (q_f,), (q_f_dot,))[1]
         N = jax.jacfwd(self.points)(q_f)
-        return ffr.quadratic_velocity_from_points(
-            A, omega, u, N, udot, uddot0, self.point_masses()
-        )
+        return ffr.quadratic_velocity_from_points(A, omega, u, N, udot, uddot0, self.point_masses())
 
     def gravity_force(self, A, g, q_f) -> Float[Array, " n"]:
         """Generalized gravity Q_g (6 + nf,) for the global gravity vector g (paper 2.28)."""
@@ -318,8 +318,11 @@ class Beam(eqx.Module):
             _, S1, S2 = centerline_derivatives(xi, l)
             du, dph = S1[0] @ d, S1[3] @ d
             ddv, ddw = S2[1] @ d, S2[2] @ d
-            return sec.E * sec.A * du**2 + sec.E * sec.Iz * ddv**2 + sec.E * sec.Iy * ddw**2 + (
-                sec.G * sec.J * dph**2
+            return (
+                sec.E * sec.A * du**2
+                + sec.E * sec.Iz * ddv**2
+                + sec.E * sec.Iy * ddw**2
+                + (sec.G * sec.J * dph**2)
             )
 
         return 0.5 * l * jnp.dot(jnp.asarray(wg), jax.vmap(density)(jnp.asarray(xg)))
@@ -327,8 +330,37 @@ class Beam(eqx.Module):
     def strain_energy(self, q_f: Float[Array, " nf"]) -> Float[Array, ""]:
         """U = 1/2 int (EA u0'^2 + EIz v0''^2 + EIy w0''^2 + GJ phi'^2) dx [J] (paper 2.32)."""
         d = self.element_dofs(q_f)
-        e = jax.vmap(self._element_strain_energy)(d, self.element_lengths(), self.element_sections())
+        e = jax.vmap(self._element_strain_energy)(
+            d, self.element_lengths(), self.element_sections()
+        )
         return jnp.sum(e)
+
+    def stiffening_ratio(self, q_f: Float[Array, " nf"]) -> Float[Array, ""]:
+        """|1/2 int EA u0' (v0'^2 + w0'^2) dx| / (1/2 int EI (v0''^2 + w0''^2) dx).
+
+        The energy of the axial force acting through the slopes (the geometric stiffening
+        that the linear formulation leaves out) relative to the bending energy; it does not
+        depend on the deflection's amplitude. Small (< ~0.05) means the linear formulation is
+        valid; the nonlinear one captures the effect through the foreshortening term.
+        """
+        xg, wg = gauss_legendre(max(3, self.quadrature_order))
+
+        def per_element(d, l, sec):
+            def density(xi):
+                _, S1, S2 = centerline_derivatives(xi, l)
+                du, dv, dw = S1[0] @ d, S1[1] @ d, S1[2] @ d
+                ddv, ddw = S2[1] @ d, S2[2] @ d
+                geo = sec.E * sec.A * du * (dv**2 + dw**2)
+                bend = sec.E * sec.Iz * ddv**2 + sec.E * sec.Iy * ddw**2
+                return jnp.stack([geo, bend])
+
+            return 0.5 * l * jnp.asarray(wg) @ jax.vmap(density)(jnp.asarray(xg))
+
+        e = jax.vmap(per_element)(
+            self.element_dofs(q_f), self.element_lengths(), self.element_sections()
+        )
+        geo, bend = jnp.sum(e, axis=0)
+        return jnp.where(bend > 0, jnp.abs(geo) / jnp.where(bend > 0, bend, 1.0), 0.0)
 
     def element_stiffness(self) -> Float[Array, "ne 12 12"]:
         """Element stiffness matrices, the Hessians of the element strain energies."""
@@ -347,7 +379,9 @@ class Beam(eqx.Module):
 
     def damping(self, q_f: Float[Array, " nf"]) -> Float[Array, "nf nf"]:
         """Rayleigh damping matrix ``a M_ff(q_f) + b K_f``."""
-        return self.damping_mass * self.inertia(q_f).M_ff + self.damping_stiffness * self.stiffness()
+        return (
+            self.damping_mass * self.inertia(q_f).M_ff + self.damping_stiffness * self.stiffness()
+        )
 
     def mass(self) -> Float[Array, ""]:
         """Total mass [kg]."""

@@ -4,47 +4,65 @@ Nodal coordinates per node: ``(u, v, w, theta_x, theta_y, theta_z)``; element ve
 ``d = [node a (6), node b (6)]``. Axial u0 and twist phi are linear; the deflections v0, w0
 are cubic Hermite with ``theta_z = dv0/dx`` and ``theta_y = -dw0/dx`` (right-hand rule),
 ``theta_x = phi``.
+
+The rows are stored as polynomial coefficients in xi (NumPy constants), so evaluating them
+and their x-derivatives costs a handful of traced operations; the tests check the
+derivatives against autodiff.
 """
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 N_NODE_DOF = 6
 N_ELEM_DOF = 12
 
+# polynomial coefficients [1, xi, xi^2, xi^3] of the 1-d bases
+_LIN_A = [1.0, -1.0, 0.0, 0.0]
+_LIN_B = [0.0, 1.0, 0.0, 0.0]
+_H1 = [1.0, 0.0, -3.0, 2.0]
+_H2 = [0.0, 1.0, -2.0, 1.0]  # slope basis, scaled by the element length
+_H3 = [0.0, 0.0, 3.0, -2.0]
+_H4 = [0.0, 0.0, -1.0, 1.0]  # slope basis, scaled by the element length
+
+
+def _coefficients():
+    """(C, D): rows(xi, l) = sum_k xi^k (C[k] + l D[k]); shapes (4 powers, 4 rows, 12)."""
+    C = np.zeros((4, 4, N_ELEM_DOF))
+    D = np.zeros((4, 4, N_ELEM_DOF))
+    C[:, 0, 0], C[:, 0, 6] = _LIN_A, _LIN_B  # u0
+    C[:, 1, 1], D[:, 1, 5], C[:, 1, 7], D[:, 1, 11] = _H1, _H2, _H3, _H4  # v0 (theta_z)
+    C[:, 2, 2], C[:, 2, 8] = _H1, _H3  # w0
+    D[:, 2, 4], D[:, 2, 10] = -np.asarray(_H2), -np.asarray(_H4)  # w0 (theta_y = -w0')
+    C[:, 3, 3], C[:, 3, 9] = _LIN_A, _LIN_B  # phi
+    return C, D
+
+
+_C, _D = _coefficients()
+
 
 def hermite(xi):
     """Cubic Hermite basis on [0, 1]: values, slopes (times l) at the two ends."""
-    return jnp.stack(
-        [
-            1.0 - 3.0 * xi**2 + 2.0 * xi**3,
-            xi - 2.0 * xi**2 + xi**3,
-            3.0 * xi**2 - 2.0 * xi**3,
-            -(xi**2) + xi**3,
-        ]
-    )
+    p = jnp.stack([jnp.ones_like(xi), xi, xi**2, xi**3])
+    return jnp.asarray(np.array([_H1, _H2, _H3, _H4])) @ p
+
+
+def _rows(p, length):
+    return jnp.tensordot(p, _C, axes=1) + length * jnp.tensordot(p, _D, axes=1)
 
 
 def centerline_rows(xi, length) -> Float[Array, "4 12"]:
     """Rows mapping ``d`` to ``(u0, v0, w0, phi)`` at local coordinate ``xi`` in [0, 1]."""
-    h1, h2, h3, h4 = hermite(xi)
-    zero = jnp.zeros_like(xi)
-    lin_a, lin_b = 1.0 - xi, xi
-    l = length
-    #               u      v        w         tx     ty        tz       (node a) | node b
-    u0 = jnp.stack([lin_a, zero, zero, zero, zero, zero, lin_b, zero, zero, zero, zero, zero])
-    v0 = jnp.stack([zero, h1, zero, zero, zero, l * h2, zero, h3, zero, zero, zero, l * h4])
-    w0 = jnp.stack([zero, zero, h1, zero, -l * h2, zero, zero, zero, h3, zero, -l * h4, zero])
-    ph = jnp.stack([zero, zero, zero, lin_a, zero, zero, zero, zero, zero, lin_b, zero, zero])
-    return jnp.stack([u0, v0, w0, ph])
+    one = jnp.ones_like(xi)
+    return _rows(jnp.stack([one, xi, xi**2, xi**3]), length)
 
 
 def centerline_derivatives(xi, length) -> tuple[Array, Array, Array]:
-    """``(S, S', S'')``: :func:`centerline_rows` and its first two x-derivatives (by autodiff)."""
-    f = lambda s: centerline_rows(s, length)
-    d1 = jax.jacfwd(f)
-    d2 = jax.jacfwd(d1)
-    return f(xi), d1(xi) / length, d2(xi) / length**2
+    """``(S, S', S'')``: :func:`centerline_rows` and its first two x-derivatives."""
+    one, zero = jnp.ones_like(xi), jnp.zeros_like(xi)
+    p0 = jnp.stack([one, xi, xi**2, xi**3])
+    p1 = jnp.stack([zero, one, 2.0 * xi, 3.0 * xi**2]) / length
+    p2 = jnp.stack([zero, zero, 2.0 * one, 6.0 * xi]) / length**2
+    return _rows(p0, length), _rows(p1, length), _rows(p2, length)

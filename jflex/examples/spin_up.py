@@ -1,0 +1,129 @@
+"""Planar spin-up beam (paper Sec. 4.1): a cantilever on a hub driven by eq. 4.1."""
+
+from __future__ import annotations
+
+import inspect
+
+import jax.numpy as jnp
+
+from .. import mbs
+from ..fem import Beam, BeamSection
+from ._registry import Example, param_docs, register
+
+_DOCS = dict(
+    length=("m", "beam length L"),
+    area=("m^2", "cross-section area A"),
+    density=("kg/m^3", "density rho"),
+    second_moment=("m^4", "second moment of area, both bending planes"),
+    second_moment_y=("m^4", "Iy = int z^2 dA (out-of-plane bending); overrides second_moment"),
+    second_moment_z=("m^4", "Iz = int y^2 dA (in-plane bending); overrides second_moment"),
+    torsion_constant=("m^4", "torsion constant J (default Iy + Iz)"),
+    youngs_modulus=("Pa", "Young's modulus E"),
+    shear_modulus=("Pa", "shear modulus G"),
+    omega_s=("rad/s", "final hub rate"),
+    T_s=("s", "spin-up time"),
+    hub_radius=("m", "distance of the beam root from the hub axis"),
+    tip_mass=("kg", "point mass at the tip (0: none)"),
+    gravity=("m/s^2", "gravity along -Z, out of the plane of rotation"),
+    n_elements=("", "number of beam elements"),
+    formulation=("", "'nonlinear' (foreshortening) or 'linear'"),
+    rotary_inertia=("", "Rayleigh (True) or Euler-Bernoulli (False) beam"),
+)
+
+
+@param_docs(**_DOCS)
+def spin_up_beam(
+    length=10.0,
+    area=4e-4,
+    density=3000.0,
+    second_moment=2e-7,
+    second_moment_y=None,
+    second_moment_z=None,
+    torsion_constant=None,
+    youngs_modulus=7e10,
+    shear_modulus=2.7e10,
+    omega_s=6.0,
+    T_s=15.0,
+    hub_radius=0.0,
+    tip_mass=0.0,
+    gravity=0.0,
+    n_elements=5,
+    formulation="nonlinear",
+    rotary_inertia=True,
+) -> mbs.Model:
+    """The spin-up beam of paper Sec. 4.1 (defaults: the flexible case).
+
+    The hub turns about global +Z by theta(t) of eq. 4.1; the beam (body "beam") is clamped
+    to the hub at `hub_radius` along the hub's x axis. All values in SI units.
+    """
+    Iy = second_moment if second_moment_y is None else second_moment_y
+    Iz = second_moment if second_moment_z is None else second_moment_z
+    section = BeamSection(
+        E=youngs_modulus, G=shear_modulus, rho=density, A=area, Iy=Iy, Iz=Iz, J=torsion_constant
+    )
+    beam = Beam(length, section, n_elements, formulation=formulation, rotary_inertia=rotary_inertia)
+    bodies = [
+        mbs.RigidBody("hub", mass=0.0, markers={"rim": mbs.Frame((hub_radius, 0.0, 0.0))}),
+        mbs.FlexibleBody("beam", beam),
+    ]
+    joints = [
+        mbs.Revolute("hub", "ground", "hub", axis=(0, 0, 1), driver=mbs.SpinUp(omega_s, T_s)),
+        mbs.Fixed("clamp", "hub.rim", "beam"),
+    ]
+    if float(tip_mass) > 0.0:
+        bodies.append(mbs.RigidBody("tip_mass", mass=tip_mass))
+        joints.append(mbs.Fixed("tip", "beam.tip", "tip_mass"))
+    return mbs.Model(bodies, joints, gravity=(0.0, 0.0, -jnp.asarray(gravity, dtype=float)))
+
+
+def spin_up_outputs(sol) -> dict:
+    """Tip displacement in the hub frame: t, tip_transverse (v), tip_axial (u + u_s) [m]."""
+    d = sol.tip_deflection("beam")
+    return {"t": sol.ts, "tip_transverse": d[:, 1], "tip_axial": d[:, 0]}
+
+
+_STIFF = dict(length=3.0, area=0.005, second_moment=1.989e-6)
+
+
+def stiff_spin_up_beam(**kw) -> mbs.Model:
+    """The stiffer spin-up beam of paper Sec. 4.1 (L 3 m, A 0.005 m^2, I 1.989e-6 m^4);
+    same keywords as :func:`spin_up_beam`."""
+    return spin_up_beam(**{**_STIFF, **kw})
+
+
+_sig = inspect.signature(spin_up_beam)
+stiff_spin_up_beam.__signature__ = _sig.replace(
+    parameters=[p.replace(default=_STIFF.get(p.name, p.default)) for p in _sig.parameters.values()]
+)
+stiff_spin_up_beam._param_docs = _DOCS
+
+
+def _rest(model):
+    return model.initial_state()
+
+
+register(
+    Example(
+        name="spin-up",
+        build=spin_up_beam,
+        outputs=spin_up_outputs,
+        initial_state=_rest,
+        t1=20.0,
+        reference="spinup_flexible.csv",
+        description="Flexible planar spin-up beam (paper 4.1, Fig. 4): L 10 m, w_s 6 rad/s.",
+        units={"t": "s", "tip_transverse": "m", "tip_axial": "m"},
+    )
+)
+
+register(
+    Example(
+        name="spin-up-stiff",
+        build=stiff_spin_up_beam,
+        outputs=spin_up_outputs,
+        initial_state=_rest,
+        t1=20.0,
+        reference="spinup_stiff.csv",
+        description="Stiff planar spin-up beam (paper 4.1, Fig. 5): L 3 m; linear ~ nonlinear.",
+        units={"t": "s", "tip_transverse": "m", "tip_axial": "m"},
+    )
+)

@@ -1,0 +1,177 @@
+"""Assembly of the system equations M*(q, t) q_ddot = Q*(q, q_dot, t) (paper eq. 3.10).
+
+Body poses follow by composing transforms outward from the ground (a flexible parent
+contributes its marker frame, which depends on its elastic coordinates). Body
+quasi-velocities ``v_b = J_b q_dot + j_b`` come from ``jax.jvp`` of the pose map in (q, t);
+then ``M* = sum J_b^T M_b J_b`` and ``Q* = sum J_b^T (Q_b - M_b a_b)``, where the bias
+acceleration ``a_b = dv_b/dt`` at ``q_ddot = 0`` is one more jvp. Prescribed joints enter
+through the t-direction.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from .._math import vee
+from .marker import parse_marker
+from .model import GROUND, Model
+
+
+class Pose(tuple):
+    """(R (3,), A (3, 3), q_f (nf,)) of one body."""
+
+
+def _marker_global(model: Model, poses, ref: str):
+    body, marker = parse_marker(ref)
+    if body == GROUND:
+        return jnp.zeros(3), jnp.eye(3)
+    i = model.topology.body_names.index(body)
+    R, A, qf = poses[i]
+    u, Am = model.bodies[i].marker_frame(qf, marker)
+    return R + A @ u, A @ Am
+
+
+def body_poses(model: Model, q: Float[Array, " n"], t) -> list:
+    """Pose (R, A, q_f) of every body (in model order) at coordinates q and time t."""
+    top = model.topology
+    poses: list = [None] * len(model.bodies)
+    for i, b in enumerate(model.bodies):
+        a, e = top.elastic_slices[i]
+        poses[i] = [None, None, q[a:e]]
+    for k, j in enumerate(model.joints):
+        sl = top.joint_slices[k]
+        qj = j.coordinates(t, q[sl[0] : sl[1]] if sl is not None else jnp.zeros(0))
+        Rp, Ap = _marker_global(model, poses, j.parent)
+        tj, Rj = j.motion.transform(qj)
+        Rm, Am = Rp + Ap @ tj, Ap @ Rj
+        c = top.child_body[k]
+        _, cm = parse_marker(j.child)
+        uc, Ac = model.bodies[c].marker_frame(poses[c][2], cm)
+        A = Am @ Ac.T
+        poses[c][0], poses[c][1] = Rm - A @ uc, A
+    return [tuple(p) for p in poses]
+
+
+def _flat_poses(model, q, t):
+    return [(R, A, qf) for R, A, qf in body_poses(model, q, t)]
+
+
+def body_velocities(model: Model, q, qd, t) -> list:
+    """Quasi-velocity ``[R_dot, omega (body frame), q_f_dot]`` of every body."""
+    t = jnp.asarray(t, dtype=q.dtype)
+    poses, dposes = jax.jvp(
+        lambda q_, t_: _flat_poses(model, q_, t_), (q, t), (qd, jnp.ones_like(t))
+    )
+    out = []
+    for (R, A, qf), (Rd, Ad, qfd) in zip(poses, dposes):
+        out.append(jnp.concatenate([Rd, vee(A.T @ Ad), qfd]))
+    return out
+
+
+def equations_of_motion(model: Model, q: Float[Array, " n"], qd: Float[Array, " n"], t):
+    """System mass matrix M* (n, n) and generalized force Q* (n,) (paper eq. 3.10)."""
+    t = jnp.asarray(t, dtype=q.dtype)
+    vel = lambda q_, qd_, t_: body_velocities(model, q_, qd_, t_)
+    v = vel(q, qd, t)
+    J = jax.jacfwd(vel, argnums=1)(q, qd, t)
+    _, a = jax.jvp(vel, (q, qd, t), (qd, jnp.zeros_like(qd), jnp.ones_like(t)))
+    poses = body_poses(model, q, t)
+    n = model.n_coords
+    M, Q = jnp.zeros((n, n)), jnp.zeros(n)
+    for b, (R, A, qf), vb, Jb, ab in zip(model.bodies, poses, v, J, a):
+        omega, qfd = vb[3:6], vb[6:]
+        Mb, Qb = b.terms(A, omega, qf, qfd, model.gravity)
+        Qb = Qb - Mb @ ab
+        M = M + Jb.T @ Mb @ Jb
+        Q = Q + Jb.T @ Qb
+    Q = Q + joint_forces(model, q, qd, t) + load_forces(model, q, t, poses, J)
+    return 0.5 * (M + M.T), Q
+
+
+def joint_forces(model: Model, q, qd, t):
+    """Springs, dampers and actuators acting on the free joint coordinates."""
+    Q = jnp.zeros(model.n_coords)
+    for j, sl in zip(model.joints, model.topology.joint_slices):
+        if sl is None:
+            continue
+        qj, qdj = q[sl[0] : sl[1]], qd[sl[0] : sl[1]]
+        f = -j.stiffness * (qj - j.rest) - j.damping * qdj
+        if j.actuator is not None:
+            f = f + jnp.reshape(jnp.asarray(j.actuator(t, qj, qdj), dtype=float), (j.n_coords,))
+        Q = Q.at[sl[0] : sl[1]].add(f)
+    return Q
+
+
+def load_forces(model: Model, q, t, poses, J):
+    """Point forces on markers, mapped through the body Jacobians."""
+    Q = jnp.zeros(model.n_coords)
+    for ld in model.loads:
+        body, marker = parse_marker(ld.marker)
+        if body == GROUND:
+            continue
+        i = model.topology.body_names.index(body)
+        R, A, qf = poses[i]
+        F = ld.value(t)
+        if ld.frame == "marker":
+            _, Am = model.bodies[i].marker_frame(qf, marker)
+            F = A @ Am @ F
+        Q = Q + J[i].T @ model.bodies[i].marker_force(A, F, qf, marker)
+    return Q
+
+
+def accelerations(model: Model, q, qd, t) -> Float[Array, " n"]:
+    """q_ddot = M*^{-1} Q* by a Cholesky solve (M* is symmetric positive definite)."""
+    M, Q = equations_of_motion(model, q, qd, t)
+    return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(M), Q)
+
+
+def generalized_momentum_bias(model: Model, q, t) -> Float[Array, " n"]:
+    """``sum J_b^T M_b j_b``: the generalized momentum at q_dot = 0 (prescribed motion)."""
+    zero = jnp.zeros_like(q)
+    v = body_velocities(model, q, zero, t)
+    J = jax.jacfwd(lambda qd_: body_velocities(model, q, qd_, t))(zero)
+    poses = body_poses(model, q, t)
+    p = jnp.zeros(model.n_coords)
+    for b, (R, A, qf), vb, Jb in zip(model.bodies, poses, v, J):
+        p = p + Jb.T @ (b.mass_matrix(A, qf) @ vb)
+    return p
+
+
+def mass_matrix(model: Model, q, t) -> Float[Array, "n n"]:
+    return equations_of_motion(model, q, jnp.zeros_like(q), t)[0]
+
+
+def kinetic_energy(model: Model, q, qd, t) -> Float[Array, ""]:
+    """Total kinetic energy [J] (absolute motion, prescribed joints included)."""
+    v = body_velocities(model, q, qd, t)
+    poses = body_poses(model, q, t)
+    return sum(b.kinetic_energy(A, vb, qf) for b, (R, A, qf), vb in zip(model.bodies, poses, v))
+
+
+def strain_energy(model: Model, q) -> Float[Array, ""]:
+    """Elastic strain energy [J] of all beams plus joint springs."""
+    top = model.topology
+    e = jnp.zeros(())
+    for b, (a, s) in zip(model.bodies, top.elastic_slices):
+        e = e + b.strain_energy(q[a:s])
+    for j, sl in zip(model.joints, top.joint_slices):
+        if sl is not None:
+            e = e + 0.5 * jnp.sum(j.stiffness * (q[sl[0] : sl[1]] - j.rest) ** 2)
+    return e
+
+
+def gravity_energy(model: Model, q, t) -> Float[Array, ""]:
+    """Potential energy of gravity [J]: -g . (m R + A S) summed over bodies."""
+    poses = body_poses(model, q, t)
+    e = jnp.zeros(())
+    for b, (R, A, qf) in zip(model.bodies, poses):
+        inert = b.inertia(qf)
+        e = e - model.gravity @ (inert.mass * R + A @ inert.first_moment)
+    return e
+
+
+def marker_pose(model: Model, q, t, ref: str):
+    """Global position (3,) and axes (3, 3) of a marker ("body" or "body.marker")."""
+    return _marker_global(model, body_poses(model, q, t), ref)

@@ -1,0 +1,221 @@
+"""Bodies of a multibody model: ground, rigid bodies, and FFR beams.
+
+Every body exposes the same FFR interface in the quasi-velocities
+``v = [R_dot (global), omega (body frame), q_f_dot]`` (see :mod:`jflex.fem.ffr`):
+a mass matrix, the applied generalized forces (quadratic velocity vector, gravity,
+elasticity, damping), and marker frames with the generalized force of a point load.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Mapping
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from ..fem import ffr
+from ..fem.beam import Beam
+from .marker import Frame
+
+
+class AbstractBody(eqx.Module):
+    """Interface of a body with `n_coords` elastic coordinates."""
+
+    name: eqx.AbstractVar[str]
+
+    @property
+    @abc.abstractmethod
+    def n_coords(self) -> int: ...
+
+    @abc.abstractmethod
+    def inertia(self, q_f) -> ffr.BodyInertia: ...
+
+    @abc.abstractmethod
+    def applied_forces(self, A, omega, q_f, q_f_dot, gravity) -> Float[Array, " n"]:
+        """Q_v + Q_g - K_f q_f - D q_f_dot, shape (6 + nf,)."""
+
+    @abc.abstractmethod
+    def marker_names(self) -> tuple[str, ...]: ...
+
+    @abc.abstractmethod
+    def marker_frame(self, q_f, marker: str | None):
+        """Body-frame position (3,) and rotation (3, 3) of a marker (None: the body frame)."""
+
+    @abc.abstractmethod
+    def marker_is_body_fixed(self, marker: str | None) -> bool: ...
+
+    @abc.abstractmethod
+    def marker_force(self, A, force, q_f, marker: str | None) -> Float[Array, " n"]:
+        """Generalized force (6 + nf,) of a global force [N] at the marker's origin."""
+
+    def mass_matrix(self, A, q_f) -> Float[Array, "n n"]:
+        return ffr.mass_matrix(A, self.inertia(q_f))
+
+    def terms(self, A, omega, q_f, q_f_dot, gravity):
+        """Mass matrix and applied forces together: ``(M_b, Q_b)``."""
+        return self.mass_matrix(A, q_f), self.applied_forces(A, omega, q_f, q_f_dot, gravity)
+
+    def kinetic_energy(self, A, v, q_f) -> Float[Array, ""]:
+        return 0.5 * v @ self.mass_matrix(A, q_f) @ v
+
+    def strain_energy(self, q_f) -> Float[Array, ""]:
+        return jnp.zeros(())
+
+
+class RigidBody(AbstractBody):
+    """A rigid body.
+
+    **Arguments:** `name`; `mass` [kg] (0 for a massless frame such as a driven hub);
+    `inertia` (3, 3) about the centre of mass in the
+    body frame [kg m^2] (zero for a point mass); `com` (3,) centre of mass in the body frame
+    [m]; `markers`: name -> :class:`Frame` (position and axes in the body frame).
+    """
+
+    name: str = eqx.field(static=True)
+    mass: Float[Array, ""]
+    inertia_com: Float[Array, "3 3"]
+    com: Float[Array, "3"]
+    markers: dict[str, Frame]
+
+    def __init__(
+        self,
+        name: str,
+        mass: ArrayLike,
+        inertia: ArrayLike = ((0.0, 0.0, 0.0),) * 3,
+        com: ArrayLike = (0.0, 0.0, 0.0),
+        markers: Mapping[str, Frame | ArrayLike] | None = None,
+    ):
+        try:
+            m = float(mass)
+            if not np.isfinite(m) or m < 0.0:
+                raise ValueError(f"rigid body {name!r}: mass must be finite and >= 0, got {mass!r}")
+        except TypeError:
+            pass
+        inertia = jnp.asarray(inertia, dtype=float)
+        if inertia.shape == (3,):
+            inertia = jnp.diag(inertia)
+        if inertia.shape != (3, 3):
+            raise ValueError(f"rigid body {name!r}: inertia must be (3, 3) or (3,)")
+        try:
+            ev = np.linalg.eigvalsh(np.asarray(inertia))
+            if np.any(ev < -1e-12 * max(1.0, abs(ev).max())):
+                raise ValueError(f"rigid body {name!r}: inertia must be positive semidefinite")
+        except TypeError:
+            pass
+        self.name = name
+        self.mass = jnp.asarray(mass, dtype=float)
+        self.inertia_com = inertia
+        self.com = jnp.asarray(com, dtype=float).reshape(3)
+        self.markers = {
+            k: (v if isinstance(v, Frame) else Frame(v)) for k, v in (markers or {}).items()
+        }
+
+    @property
+    def n_coords(self) -> int:
+        return 0
+
+    def inertia(self, q_f) -> ffr.BodyInertia:
+        m, c = self.mass, self.com
+        J = self.inertia_com + m * ((c @ c) * jnp.eye(3) - jnp.outer(c, c))
+        z = jnp.zeros((3, 0))
+        return ffr.BodyInertia(m, m * c, J, z, z, jnp.zeros((0, 0)))
+
+    def applied_forces(self, A, omega, q_f, q_f_dot, gravity):
+        inert = self.inertia(q_f)
+        S, J = inert.first_moment, inert.inertia
+        qv = jnp.concatenate(
+            [-A @ jnp.cross(omega, jnp.cross(omega, S)), -jnp.cross(omega, J @ omega)]
+        )
+        return qv + ffr.gravity_force(A, gravity, inert)
+
+    def marker_names(self):
+        return tuple(self.markers)
+
+    def marker_frame(self, q_f, marker):
+        if marker is None:
+            return jnp.zeros(3), jnp.eye(3)
+        f = self.markers[marker]
+        return f.position, f.rotation
+
+    def marker_is_body_fixed(self, marker):
+        return True
+
+    def marker_force(self, A, force, q_f, marker):
+        u, _ = self.marker_frame(q_f, marker)
+        return ffr.point_force(A, force, u, jnp.zeros((3, 0)))
+
+
+class FlexibleBody(AbstractBody):
+    """An FFR beam body (:class:`jflex.fem.Beam`) with its frame at the beam's root.
+
+    **Arguments:** `name`; `beam`; `markers`: name -> x [m] along the centre line
+    (0 <= x <= L). ``"root"`` (x = 0) and ``"tip"`` (x = L) always exist. Marker frames
+    follow the cross-section: position u_G(x) and the small rotations of paper eq. 3.7.
+    """
+
+    name: str = eqx.field(static=True)
+    beam: Beam
+    marker_fractions: dict[str, float] = eqx.field(static=True)
+
+    def __init__(self, name: str, beam: Beam, markers: Mapping[str, float] | None = None):
+        if not isinstance(beam, Beam):
+            raise ValueError(f"flexible body {name!r}: beam must be a jflex.fem.Beam")
+        L = float(beam.length)
+        fr = {"root": 0.0, "tip": 1.0}
+        for k, x in (markers or {}).items():
+            x = float(x)
+            if not (0.0 <= x <= L * (1 + 1e-12)):
+                raise ValueError(
+                    f"marker {name}.{k} at x = {x} m lies outside beam {name!r} (0 <= x <= {L} m)"
+                )
+            fr[k] = min(x / L, 1.0)
+        self.name = name
+        self.beam = beam
+        self.marker_fractions = fr
+
+    @property
+    def n_coords(self) -> int:
+        return self.beam.n_coords
+
+    def inertia(self, q_f):
+        return self.beam.inertia(q_f)
+
+    def applied_forces(self, A, omega, q_f, q_f_dot, gravity):
+        return self.terms(A, omega, q_f, q_f_dot, gravity)[1]
+
+    def terms(self, A, omega, q_f, q_f_dot, gravity):
+        b = self.beam
+        u, udot = jax.jvp(b.points, (q_f,), (q_f_dot,))
+        uddot0 = jax.jvp(lambda q: jax.jvp(b.points, (q,), (q_f_dot,))[1], (q_f,), (q_f_dot,))[1]
+        N = jax.jacfwd(b.points)(q_f)
+        w = b.point_masses()
+        inert = ffr.inertia_from_points(u, N, w)
+        qv = ffr.quadratic_velocity_from_points(A, omega, u, N, udot, uddot0, w)
+        K = b.stiffness()
+        elastic = -K @ q_f - (
+            b.damping_mass * (inert.M_ff @ q_f_dot) + b.damping_stiffness * (K @ q_f_dot)
+        )
+        Q = qv + ffr.gravity_force(A, gravity, inert) + jnp.concatenate([jnp.zeros(6), elastic])
+        return ffr.mass_matrix(A, inert), Q
+
+    def strain_energy(self, q_f):
+        return self.beam.strain_energy(q_f)
+
+    def marker_names(self):
+        return tuple(self.marker_fractions)
+
+    def marker_frame(self, q_f, marker):
+        if marker is None:
+            return jnp.zeros(3), jnp.eye(3)
+        return self.beam.marker_frame(q_f, self.marker_fractions[marker])
+
+    def marker_is_body_fixed(self, marker):
+        return marker is None
+
+    def marker_force(self, A, force, q_f, marker):
+        frac = 0.0 if marker is None else self.marker_fractions[marker]
+        return self.beam.point_force(A, force, q_f, frac)

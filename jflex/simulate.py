@@ -1,0 +1,278 @@
+"""The one entry point: :func:`simulate` integrates a model in time on diffrax."""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from ._results import RESULTS, SimulationError, result_message
+from .mbs import assemble
+from .mbs.body import FlexibleBody
+from .mbs.model import Model
+from .solution import Solution
+from .solvers.ode import AbstractODESolver, Explicit, Implicit
+
+_DIFFRAX_TO_JFLEX = {
+    "successful": RESULTS.successful,
+    "max_steps_reached": RESULTS.max_steps_reached,
+    "dt_min_reached": RESULTS.step_size_collapsed,
+    "max_steps_rejected": RESULTS.step_size_collapsed,
+}
+
+
+def deformation_ratios(model: Model, q: Float[Array, " n"]) -> Float[Array, " nb"]:
+    """Largest nodal elastic translation / length of each flexible body."""
+    out = []
+    for b, (a, e) in zip(model.bodies, model.topology.elastic_slices):
+        if isinstance(b, FlexibleBody):
+            tr = b.beam.nodal(q[a:e])[:, :3]
+            out.append(jnp.max(jnp.linalg.norm(tr, axis=1)) / b.beam.length)
+    return jnp.stack(out) if out else jnp.zeros(0)
+
+
+def stiffening_ratios(model: Model, q: Float[Array, " n"]) -> Float[Array, " nb"]:
+    """Neglected-stiffening ratio (see :meth:`jflex.fem.Beam.stiffening_ratio`) of every beam
+    with the linear formulation (0 for nonlinear beams)."""
+    out = []
+    for b, (a, e) in zip(model.bodies, model.topology.elastic_slices):
+        if isinstance(b, FlexibleBody):
+            lin = b.beam.formulation == "linear"
+            out.append(b.beam.stiffening_ratio(q[a:e]) if lin else jnp.zeros(()))
+    return jnp.stack(out) if out else jnp.zeros(0)
+
+
+def _vector_field(t, y, model):
+    n = model.n_coords
+    q, qd = y[:n], y[n:]
+    return jnp.concatenate([qd, assemble.accelerations(model, q, qd, t)])
+
+
+def _momentum_jump(model, y, tk):
+    """Velocity after an impulsive rate jump of a driver at tk (generalized momentum kept)."""
+    n = model.n_coords
+    q, qd = y[:n], y[n:]
+    eps = 1e-9
+    dp = assemble.generalized_momentum_bias(model, q, tk + eps) - (
+        assemble.generalized_momentum_bias(model, q, tk - eps)
+    )
+    M = assemble.mass_matrix(model, q, tk)
+    dqd = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(M), dp)
+    return jnp.concatenate([q, qd - dqd])
+
+
+@eqx.filter_jit
+def _integrate(
+    model,
+    y0,
+    ts,
+    t0,
+    t1,
+    counts,
+    jumps,
+    solver,
+    max_steps,
+    limit,
+    stiff_limit,
+    progress,
+    dt0,
+    adjoint,
+):
+    n = model.n_coords
+    bounds = [t0] + [jnp.asarray(tk, dtype=float) for tk in jumps] + [t1]
+
+    def non_finite(t, y, args, **kwargs):
+        return jnp.logical_not(jnp.all(jnp.isfinite(y)))
+
+    def too_deformed(t, y, args, **kwargs):
+        r = deformation_ratios(model, y[:n])
+        return jnp.any(r > limit) if (limit is not None and r.size) else False
+
+    def unstiffened(t, y, args, **kwargs):
+        r = stiffening_ratios(model, y[:n])
+        return jnp.any(r > stiff_limit) if (stiff_limit is not None and r.size) else False
+
+    event = diffrax.Event((non_finite, too_deformed, unstiffened))
+    y, ys_all, result = y0, [], jnp.asarray(RESULTS.successful._value, dtype=jnp.int32)
+    stats = {"num_steps": 0, "num_accepted_steps": 0, "num_rejected_steps": 0}
+    t_end = t0
+    start = 0
+    for k in range(len(bounds) - 1):
+        ta, tb = bounds[k], bounds[k + 1]
+        if k > 0:
+            y = _momentum_jump(model, y, ta)
+        seg_ts = ts[start : start + counts[k]]
+        start += counts[k]
+        saveat = diffrax.SaveAt(ts=seg_ts, t1=True) if counts[k] else diffrax.SaveAt(t1=True)
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(_vector_field),
+            solver.diffrax_solver(),
+            ta,
+            tb,
+            dt0,
+            y,
+            args=model,
+            saveat=saveat,
+            stepsize_controller=solver.controller(),
+            max_steps=max_steps,
+            event=event,
+            throw=False,
+            progress_meter=diffrax.TqdmProgressMeter() if progress else diffrax.NoProgressMeter(),
+            adjoint=adjoint,
+        )
+        code = jnp.asarray(RESULTS.internal_error._value, dtype=jnp.int32)
+        for name, res in _DIFFRAX_TO_JFLEX.items():
+            code = jnp.where(sol.result == getattr(diffrax.RESULTS, name), res._value, code)
+        nan_hit, deform_hit, stiff_hit = sol.event_mask
+        code = jnp.where(stiff_hit, RESULTS.stiffening_limit._value, code)
+        code = jnp.where(deform_hit, RESULTS.deformation_limit._value, code)
+        code = jnp.where(nan_hit, RESULTS.non_finite._value, code)
+        # diffrax puts the final (t1 or event) state right after the last valid ts-save
+        last = jnp.sum(jnp.isfinite(sol.ts)) - 1
+        valid = jnp.arange(counts[k]) < last
+        seg_ok = result == RESULTS.successful._value
+        result = jnp.where(seg_ok, code, result)
+        t_end = jnp.where(seg_ok, sol.ts[last], t_end)
+        ys_seg = jnp.where(valid[:, None] & seg_ok, sol.ys[: counts[k]], jnp.inf)
+        ys_all.append(ys_seg)
+        for key in stats:
+            stats[key] = stats[key] + sol.stats[key]
+        y = sol.ys[last]
+    ys = jnp.concatenate(ys_all, axis=0)
+    return ys, result, t_end, stats
+
+
+def simulate(
+    model: Model,
+    t1: float,
+    *,
+    t0: float = 0.0,
+    y0: tuple[ArrayLike, ArrayLike] | None = None,
+    ts: ArrayLike | None = None,
+    n_save: int = 201,
+    solver: AbstractODESolver | None = None,
+    max_steps: int = 100_000,
+    deformation_limit: float | None = 0.5,
+    stiffening_limit: float | None = 0.05,
+    dt0: float | None = None,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+    progress: bool = False,
+    throw: bool = True,
+) -> Solution:
+    """Integrate the model's equations of motion from `t0` to `t1` [s].
+
+    **Arguments:**
+    - `model`: a :class:`jflex.Model`.
+    - `t1`, `t0`: end and start time [s].
+    - `y0`: initial `(q, qd)`; default the joints' q0/qd0 with undeformed, resting beams
+      (use :func:`jflex.static_equilibrium` to start at rest under load).
+    - `ts`: save times (sorted, within [t0, t1]); default `n_save` equally spaced times.
+    - `solver`: :class:`jflex.solvers.Implicit` (default when the model has beams) or
+      :class:`jflex.solvers.Explicit`.
+    - `max_steps`: step budget of each integration segment.
+    - `deformation_limit`: stop when a beam's largest nodal translation exceeds this
+      fraction of its length (the FFR beam's small-deformation range); None disables.
+    - `stiffening_limit`: stop when a beam with the linear formulation reaches this ratio
+      of neglected geometric-stiffening energy to bending energy
+      (:meth:`jflex.fem.Beam.stiffening_ratio`): beyond it the linear formulation is
+      invalid (the spin-up beam of paper 4.1 gets there at about 4 s); None disables.
+    - `dt0`: initial step [s] (default: chosen by the controller).
+    - `adjoint`: a diffrax adjoint for gradients (default: RecursiveCheckpointAdjoint).
+    - `progress`: show a progress bar.
+    - `throw`: raise :class:`jflex.SimulationError` on failure (saying when and why);
+      with False, inspect `Solution.result` (saved values after a failure are inf). Under
+      `jax.vmap`, use throw=False.
+
+    **Returns:** a :class:`jflex.Solution`.
+
+    Driver rate jumps (e.g. :class:`jflex.mbs.RateSteps` without smoothing) split the run:
+    at each jump the generalized momentum is conserved, which is the exact response to the
+    impulsive start.
+    """
+    if not isinstance(model, Model):
+        raise ValueError(f"simulate: expected a jflex Model, got {type(model).__name__}")
+    if solver is None:
+        solver = Implicit() if model.flexible_bodies() else Explicit()
+    t0f, t1f = float(t0), float(t1)
+    if not t1f > t0f:
+        raise ValueError(f"simulate: t1 = {t1f} must be greater than t0 = {t0f}")
+    ts_np = np.linspace(t0f, t1f, int(n_save)) if ts is None else np.asarray(ts, dtype=float)
+    if ts_np.ndim != 1 or np.any(np.diff(ts_np) < 0) or ts_np[0] < t0f or ts_np[-1] > t1f:
+        raise ValueError("simulate: ts must be a sorted 1-d array of times within [t0, t1]")
+    jumps = tuple(t for t in model.jump_times() if t0f < t < t1f)
+    edges = [t0f, *jumps, np.inf]
+    counts = tuple(
+        int(np.sum((ts_np >= a) & (ts_np < b))) if b != np.inf else int(np.sum(ts_np >= a))
+        for a, b in zip(edges[:-1], edges[1:])
+    )
+    if y0 is None:
+        y0 = model.initial_state()
+    q0, qd0 = (jnp.asarray(v, dtype=float) for v in y0)
+    if q0.shape != (model.n_coords,) or qd0.shape != (model.n_coords,):
+        raise ValueError(
+            f"simulate: y0 must be two arrays of shape ({model.n_coords},), got {q0.shape}, "
+            f"{qd0.shape}"
+        )
+    adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    ys, result, t_end, stats = _integrate(
+        model,
+        jnp.concatenate([q0, qd0]),
+        jnp.asarray(ts_np),
+        jnp.asarray(t0f),
+        jnp.asarray(t1f),
+        counts,
+        jumps,
+        solver,
+        int(max_steps),
+        deformation_limit,
+        stiffening_limit,
+        bool(progress),
+        dt0,
+        adjoint,
+    )
+    n = model.n_coords
+    sol = Solution(
+        ts=jnp.asarray(ts_np),
+        q=ys[:, :n],
+        qd=ys[:, n:],
+        result=result,
+        t_end=t_end,
+        stats=stats,
+        model=model,
+    )
+    if throw:
+        _raise_on_failure(sol, deformation_limit, stiffening_limit)
+    return sol
+
+
+def _raise_on_failure(sol: Solution, limit, stiff_limit):
+    try:
+        code = int(sol.result)
+    except (TypeError, jax.errors.ConcretizationTypeError):
+        return  # traced (under jit/vmap/grad): inspect sol.result instead
+    if code == RESULTS.successful._value:
+        return
+    msg = result_message(code)
+    t_end = float(sol.t_end)
+    detail = ""
+    model = sol.model
+    if code in (RESULTS.deformation_limit._value, RESULTS.stiffening_limit._value):
+        y_end = _state_at_end(sol)
+        if code == RESULTS.deformation_limit._value:
+            r, what = deformation_ratios(model, y_end), f"deflection / length, limit {limit:g}"
+        else:
+            r, what = stiffening_ratios(model, y_end), f"stiffening ratio, limit {stiff_limit:g}"
+        names = model.flexible_bodies()
+        worst = int(np.argmax(np.asarray(r)))
+        detail = f" Body {names[worst]!r}: {what}: {float(r[worst]):.3g}."
+    raise SimulationError(f"simulation failed at t = {t_end:.4g} s: {msg}{detail}")
+
+
+def _state_at_end(sol: Solution):
+    """Last finite saved coordinates (the state just before the failure)."""
+    q = np.asarray(sol.q)
+    ok = np.all(np.isfinite(q), axis=1)
+    return jnp.asarray(q[np.nonzero(ok)[0][-1]] if ok.any() else q[0])

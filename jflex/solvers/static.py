@@ -1,0 +1,53 @@
+"""Static equilibrium: Q*(q, 0, t) = 0 by Newton (optimistix), differentiable by the
+implicit function theorem."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import optimistix as optx
+from jaxtyping import Array, Float
+
+from .._results import SimulationError
+from ..mbs import assemble
+from ..mbs.model import Model
+
+
+def static_equilibrium(
+    model: Model,
+    t: float = 0.0,
+    q_guess: Float[Array, " n"] | None = None,
+    *,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    max_steps: int = 50,
+    throw: bool = True,
+) -> tuple[Float[Array, " n"], Float[Array, " n"]]:
+    """Coordinates at rest under the loads at time `t` (prescribed joints at their t-values).
+
+    **Returns:** `(q, qd)` with qd = 0, ready as `y0` for :func:`jflex.simulate`.
+
+    **Raises:** :class:`jflex.SimulationError` if Newton does not converge (e.g. a free joint
+    with nothing to hold it, or a load beyond the beam's range).
+    """
+    q0 = model.initial_state()[0] if q_guess is None else jnp.asarray(q_guess, dtype=float)
+    zero = jnp.zeros_like(q0)
+    tt = jnp.asarray(t, dtype=float)
+
+    def residual(q, args):
+        return assemble.equations_of_motion(model, q, zero, tt)[1]
+
+    sol = optx.root_find(
+        residual, optx.Newton(rtol=rtol, atol=atol), q0, max_steps=max_steps, throw=False
+    )
+    ok = sol.result == optx.RESULTS.successful
+    try:
+        ok = bool(ok)
+    except Exception:  # traced: leave the check to the caller
+        return sol.value, zero
+    if throw and not ok:
+        raise SimulationError(
+            f"static equilibrium at t = {t} s did not converge in {max_steps} Newton steps: "
+            f"{optx.RESULTS[sol.result]}. Is every free coordinate held by a joint, spring "
+            "or the elasticity of a beam?"
+        )
+    return sol.value, zero
