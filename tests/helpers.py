@@ -1,0 +1,84 @@
+"""Shared helpers for the jflex tests: well-scaled test beams, an error measure, jitted
+beam functions shared by the test modules (compiled once per beam structure), and an
+element-by-element Python-loop reference for the vmapped beam kinematics."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jflex.fem import Beam, BeamSection
+from jflex.fem.quadrature import gauss_legendre
+
+
+def fat_section(**overrides) -> BeamSection:
+    """An O(1) section (radius of gyration ~0.2-0.3 of a unit length): every term of the body
+    matrices has the same order of magnitude, so a relative error measured against the
+    largest entry also sees a wrong rotary-inertia, torsion or foreshortening term."""
+    values = dict(E=2.0, G=0.9, rho=1.1, A=0.7, Iy=0.03, Iz=0.05, J=0.07)
+    values.update(overrides)
+    return BeamSection(**values)
+
+
+def fat_beam(n_elements: int = 3, **kwargs) -> Beam:
+    """A 1.3 m beam of :func:`fat_section`, with unequal elements when there are several so
+    that element lengths, starts and the accumulated foreshortening are all exercised."""
+    kwargs.setdefault("length", 1.3)
+    if n_elements > 1 and "element_fractions" not in kwargs:
+        fr = np.linspace(1.0, 2.0, n_elements)
+        kwargs["element_fractions"] = tuple(fr / fr.sum())
+    return Beam(section=kwargs.pop("section", fat_section()), n_elements=n_elements, **kwargs)
+
+
+def rel_err(a, b) -> float:
+    """max |a - b| / max |b|: the error relative to the largest entry of the reference."""
+    a, b = np.asarray(a), np.asarray(b)
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+# Module-level jitted functions: each beam *structure* (its static fields) compiles once
+# per session; parameter values are traced leaves and never recompile.
+@eqx.filter_jit
+def inertia0(beam: Beam):
+    """Mass integrals of the undeformed beam."""
+    return beam.inertia(jnp.zeros(beam.n_coords))
+
+
+@eqx.filter_jit
+def points(beam: Beam, q):
+    return beam.points(q)
+
+
+def points_loop(beam: Beam, qn) -> jnp.ndarray:
+    """Positions u_G of all quadrature mass points, element by element in a Python loop,
+    from the *full* nodal array qn (n_nodes, 6) (no reference condition applied).
+
+    Uses only the per-element private functions of the beam (vmapped over the points of one
+    element); element lengths, starts, sections and the foreshortening accumulated over the
+    preceding elements are computed here, so this checks the vmapped assembly of `points`
+    and `shortening_before`."""
+    return _points_loop(beam, jnp.asarray(qn, dtype=float))
+
+
+@eqx.filter_jit
+def _points_loop(beam: Beam, qn):
+    xg, _ = gauss_legendre(beam.quadrature_order)
+    lengths = np.asarray(beam.element_fractions) * beam.length
+    starts = np.concatenate([[0.0], np.cumsum(beam.element_fractions)[:-1]]) * beam.length
+    us_before = jnp.zeros(())
+    out = []
+    for e in range(beam.n_elements):
+        d = jnp.concatenate([qn[e], qn[e + 1]])
+        le, x0 = lengths[e], starts[e]
+        yz, _ = beam._section_points(beam.sections[beam.section_of_element[e]])
+
+        def at(xi, p, d=d, le=le, x0=x0, us=us_before):
+            return beam._point_position(d, le, x0, us, xi, p[0], p[1])
+
+        pts = jax.vmap(lambda xi, at=at, yz=yz: jax.vmap(lambda p: at(xi, p))(yz))(xg)
+        out.append(pts.reshape(-1, 3))
+        if beam.formulation == "nonlinear":
+            us_before = us_before + beam._partial_shortening(d, le, 1.0)
+    return jnp.concatenate(out)
