@@ -17,8 +17,8 @@ def static_equilibrium(
     t: float = 0.0,
     q_guess: Float[Array, " n"] | None = None,
     *,
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
+    rtol: float = 1e-9,
+    atol: float = 1e-11,
     max_steps: int = 50,
     throw: bool = True,
 ) -> tuple[Float[Array, " n"], Float[Array, " n"]]:
@@ -33,8 +33,8 @@ def static_equilibrium(
     zero = jnp.zeros_like(q0)
     tt = jnp.asarray(t, dtype=float)
 
-    def residual(q, args):
-        return assemble.equations_of_motion(model, q, zero, tt)[1]
+    def residual(q, args):  # accelerations at rest: zero at equilibrium, well scaled
+        return assemble.accelerations(model, q, zero, tt)
 
     sol = optx.root_find(
         residual, optx.Newton(rtol=rtol, atol=atol), q0, max_steps=max_steps, throw=False
