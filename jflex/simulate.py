@@ -45,6 +45,7 @@ def stiffening_ratios(model: Model, q: Float[Array, " n"]) -> Float[Array, " nb"
     return jnp.stack(out) if out else jnp.zeros(0)
 
 
+@eqx.filter_jit  # traced once, reused by every stage, the Jacobian and the event check
 def _vector_field(t, y, model):
     n = model.n_coords
     q, qd = y[:n], y[n:]
@@ -65,24 +66,10 @@ def _momentum_jump(model, y, tk):
 
 
 @eqx.filter_jit
-def _integrate(
-    model,
-    y0,
-    ts,
-    t0,
-    t1,
-    counts,
-    jumps,
-    solver,
-    max_steps,
-    limit,
-    stiff_limit,
-    progress,
-    dt0,
-    adjoint,
-):
-    n = model.n_coords
-    bounds = [t0] + [jnp.asarray(tk, dtype=float) for tk in jumps] + [t1]
+def _integrate(model, y0, ts, bounds, solver, max_steps, limit, stiff_limit, progress, dt0, adjoint):
+    """Integrate over the segments between `bounds` (driver rate jumps) with one compiled
+    diffeqsolve, scanned over the segments."""
+    n, n_seg, n_ts = model.n_coords, bounds.shape[0] - 1, ts.shape[0]
 
     def non_finite(t, y, args, **kwargs):
         return jnp.logical_not(jnp.all(jnp.isfinite(y)))
@@ -96,17 +83,12 @@ def _integrate(
         return jnp.any(r > stiff_limit) if (stiff_limit is not None and r.size) else False
 
     event = diffrax.Event((non_finite, too_deformed, unstiffened))
-    y, ys_all, result = y0, [], jnp.asarray(RESULTS.successful._value, dtype=jnp.int32)
-    stats = {"num_steps": 0, "num_accepted_steps": 0, "num_rejected_steps": 0}
-    t_end = t0
-    start = 0
-    for k in range(len(bounds) - 1):
+    meter = diffrax.TqdmProgressMeter() if progress else diffrax.NoProgressMeter()
+
+    def segment(carry, k):
+        y, result, t_end, ys_out, stats = carry
         ta, tb = bounds[k], bounds[k + 1]
-        if k > 0:
-            y = _momentum_jump(model, y, ta)
-        seg_ts = ts[start : start + counts[k]]
-        start += counts[k]
-        saveat = diffrax.SaveAt(ts=seg_ts, t1=True) if counts[k] else diffrax.SaveAt(t1=True)
+        y = jnp.where(k > 0, _momentum_jump(model, y, ta), y)
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(_vector_field),
             solver.diffrax_solver(),
@@ -115,12 +97,12 @@ def _integrate(
             dt0,
             y,
             args=model,
-            saveat=saveat,
+            saveat=diffrax.SaveAt(ts=jnp.clip(ts, ta, tb), t1=True),
             stepsize_controller=solver.controller(),
             max_steps=max_steps,
             event=event,
             throw=False,
-            progress_meter=diffrax.TqdmProgressMeter() if progress else diffrax.NoProgressMeter(),
+            progress_meter=meter,
             adjoint=adjoint,
         )
         code = jnp.asarray(RESULTS.internal_error._value, dtype=jnp.int32)
@@ -132,16 +114,26 @@ def _integrate(
         code = jnp.where(nan_hit, RESULTS.non_finite._value, code)
         # diffrax puts the final (t1 or event) state right after the last valid ts-save
         last = jnp.sum(jnp.isfinite(sol.ts)) - 1
-        valid = jnp.arange(counts[k]) < last
+        valid = jnp.arange(n_ts) < last
+        in_seg = (ts >= ta) & ((ts < tb) | (k == n_seg - 1))
         seg_ok = result == RESULTS.successful._value
+        take = (in_seg & valid & seg_ok)[:, None]
+        ys_out = jnp.where(take, sol.ys[:n_ts], ys_out)
         result = jnp.where(seg_ok, code, result)
         t_end = jnp.where(seg_ok, sol.ts[last], t_end)
-        ys_seg = jnp.where(valid[:, None] & seg_ok, sol.ys[: counts[k]], jnp.inf)
-        ys_all.append(ys_seg)
-        for key in stats:
-            stats[key] = stats[key] + sol.stats[key]
-        y = sol.ys[last]
-    ys = jnp.concatenate(ys_all, axis=0)
+        stats = {key: stats[key] + sol.stats[key] for key in stats}
+        return (sol.ys[last], result, t_end, ys_out, stats), None
+
+    zero = jnp.zeros((), dtype=jnp.int64 if jax.config.jax_enable_x64 else jnp.int32)
+    stats = {"num_steps": zero, "num_accepted_steps": zero, "num_rejected_steps": zero}
+    carry = (
+        y0,
+        jnp.asarray(RESULTS.successful._value, dtype=jnp.int32),
+        bounds[0],
+        jnp.full((n_ts, 2 * n), jnp.inf),
+        stats,
+    )
+    (_, result, t_end, ys, stats), _ = jax.lax.scan(segment, carry, jnp.arange(n_seg))
     return ys, result, t_end, stats
 
 
@@ -202,12 +194,7 @@ def simulate(
     ts_np = np.linspace(t0f, t1f, int(n_save)) if ts is None else np.asarray(ts, dtype=float)
     if ts_np.ndim != 1 or np.any(np.diff(ts_np) < 0) or ts_np[0] < t0f or ts_np[-1] > t1f:
         raise ValueError("simulate: ts must be a sorted 1-d array of times within [t0, t1]")
-    jumps = tuple(t for t in model.jump_times() if t0f < t < t1f)
-    edges = [t0f, *jumps, np.inf]
-    counts = tuple(
-        int(np.sum((ts_np >= a) & (ts_np < b))) if b != np.inf else int(np.sum(ts_np >= a))
-        for a, b in zip(edges[:-1], edges[1:])
-    )
+    jumps = [t for t in model.jump_times() if t0f < t < t1f]
     if y0 is None:
         y0 = model.initial_state()
     q0, qd0 = (jnp.asarray(v, dtype=float) for v in y0)
@@ -221,10 +208,7 @@ def simulate(
         model,
         jnp.concatenate([q0, qd0]),
         jnp.asarray(ts_np),
-        jnp.asarray(t0f),
-        jnp.asarray(t1f),
-        counts,
-        jumps,
+        jnp.asarray([t0f, *jumps, t1f]),
         solver,
         int(max_steps),
         deformation_limit,

@@ -12,6 +12,14 @@ from ..mbs import assemble
 from ..mbs.model import Model
 
 
+def _residual(q, args):
+    """Accelerations at rest: zero at equilibrium, and well scaled for Newton's tolerances.
+    Module-level so that repeated calls with a new model of the same structure reuse the
+    compiled solve."""
+    model, t = args
+    return assemble.accelerations(model, q, jnp.zeros_like(q), t)
+
+
 def static_equilibrium(
     model: Model,
     t: float = 0.0,
@@ -33,11 +41,13 @@ def static_equilibrium(
     zero = jnp.zeros_like(q0)
     tt = jnp.asarray(t, dtype=float)
 
-    def residual(q, args):  # accelerations at rest: zero at equilibrium, well scaled
-        return assemble.accelerations(model, q, zero, tt)
-
     sol = optx.root_find(
-        residual, optx.Newton(rtol=rtol, atol=atol), q0, max_steps=max_steps, throw=False
+        _residual,
+        optx.Newton(rtol=rtol, atol=atol),
+        q0,
+        args=(model, tt),
+        max_steps=max_steps,
+        throw=False,
     )
     ok = sol.result == optx.RESULTS.successful
     try:

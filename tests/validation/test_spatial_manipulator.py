@@ -1,0 +1,93 @@
+"""Paper Sec. 4.3: spatial manipulator against the geometrically exact Exudyn reference.
+
+The tip deflects by up to 23 % of L, far outside the FFR beam's small-deformation range: the
+foreshortening term captures the inertial (tip-mass) softening of large swings but not the
+hardening of the exact beam's curvature, so the FFR swing between 1 s and 2 s has a period
+about 1.4 % longer than the reference's (0.325 s vs 0.3205 s), and the phase error grows
+with time. Where the FFR assumptions hold (small swings), the same model reproduces the
+analytic period of a cantilever with a tip mass (test below). The tolerances are what the
+FFR beam honestly reaches, measured with 1, 2 and 4 elements (all agree with each other).
+"""
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+import jflex
+
+pytestmark = pytest.mark.slow
+
+COLS = ("tip_y_b", "tip_z_b", "tip_x_b_shortening", "tip_magnitude")
+SOLVER = jflex.solvers.Implicit(rtol=1e-5, atol=1e-7)
+
+
+def _run(n_elements, t1=3.0, **params):
+    ex = jflex.examples.get_example("spatial-manipulator")
+    model = ex.build(n_elements=n_elements, **params)
+    y0 = ex.initial_state(model)
+    ts = np.linspace(0.0, t1, int(round(t1 * 1000)) + 1)
+    sol = jflex.simulate(model, t1, ts=ts, y0=y0, solver=SOLVER)
+    return {k: np.asarray(v) for k, v in ex.outputs(sol).items()}
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {n: _run(n) for n in (1, 2, 4)}
+
+
+def _rmse(a, b, mask=slice(None)):
+    return float(np.sqrt(np.mean((a[mask] - b[mask]) ** 2)))
+
+
+def test_static_sag(runs, reference):
+    ref = reference("spatial_manipulator.csv")
+    for n, out in runs.items():
+        # the run starts from static equilibrium: tip sag -0.0297348 m
+        assert out["tip_y_b"][0] == pytest.approx(ref["tip_y_b"][0], rel=1e-3), n
+        # at rest until t = 1 s
+        assert np.max(np.abs(out["tip_y_b"][:1000] - ref["tip_y_b"][0])) < 1e-4, n
+
+
+def test_against_reference(runs, reference):
+    ref = reference("spatial_manipulator.csv")
+    t = ref["t"]
+    first_swing = (t >= 1.0) & (t <= 1.3)
+    for n, out in runs.items():
+        np.testing.assert_allclose(out["t"], t, atol=1e-12)
+        # the impulsive start at 1 s: first swing within 2.5 cm (4 % of the 0.6 m swing)
+        assert _rmse(out["tip_magnitude"], ref["tip_magnitude"], first_swing) < 0.025, n
+        # peak |d| 0.6983 m at 2.845 s in the reference; the FFR peak within 6 %
+        assert out["tip_magnitude"].max() == pytest.approx(ref["tip_magnitude"].max(), rel=0.06)
+        # whole run: the phase error of the 1.4 % longer period dominates
+        assert _rmse(out["tip_magnitude"], ref["tip_magnitude"]) < 0.12, n
+
+
+def test_element_convergence(runs, reference):
+    ref = reference("spatial_manipulator.csv")
+    to_ref = _rmse(runs[4]["tip_magnitude"], ref["tip_magnitude"])
+    for n in (1, 2):
+        # refinement changes the answer far less than the FFR-vs-exact difference: the
+        # remainder is the beam theory, not the discretisation (paper: 1 element converges)
+        assert _rmse(runs[n]["tip_magnitude"], runs[4]["tip_magnitude"]) < 0.2 * to_ref
+
+
+def test_small_swings_have_the_analytic_period():
+    """With a slow hub (1/20 of the rate) the swing is ~1 % of L: linear theory holds."""
+    out = _run(1, t1=2.0, omega_theta=np.pi / 20, omega_beta=0.0, gravity=0.0)
+    t, z = out["t"], out["tip_z_b"]
+    mask = t > 1.05
+    # period from the zero crossings of z about its mean (linear interpolation)
+    zc = z[mask] - z[mask].mean()
+    tc = t[mask]
+    i = np.nonzero(np.sign(zc[1:]) != np.sign(zc[:-1]))[0]
+    crossings = tc[i] - zc[i] * (tc[i + 1] - tc[i]) / (zc[i + 1] - zc[i])
+    period = 2.0 * np.mean(np.diff(crossings))
+    # Euler-Bernoulli cantilever with tip mass ratio 30 kg / 45 kg
+    ratio, L, EI, rhoA = 30.0 / 45.0, 3.0, 7e10 * 1.989e-6, 3000.0 * 0.005
+    f = lambda b: (
+        1 + np.cos(b) * np.cosh(b) + ratio * b * (np.cos(b) * np.sinh(b) - np.sin(b) * np.cosh(b))
+    )
+    beta = brentq(f, 0.5, 1.8)
+    analytic = 2 * np.pi / ((beta / L) ** 2 * np.sqrt(EI / rhoA))  # 0.3222 s
+    # 1 element and the slow spin (+0.3 % stiffening) leave about 0.5 %
+    assert period == pytest.approx(analytic, rel=0.01)

@@ -1,0 +1,69 @@
+"""Paper Sec. 4.1: planar spin-up beam against the geometrically exact Exudyn reference.
+
+The FFR beam with the foreshortening term is a second-order approximation of the exact
+beam, so it is expected to sit a little above the reference peak (design.md Sec. 8 measured
+0.36 % with a prototype); the tolerances below are the issue's: peak within 0.5 %, RMSE over
+0-20 s below 1 % of the peak.
+"""
+
+import numpy as np
+import pytest
+
+import jflex
+
+pytestmark = pytest.mark.slow
+
+
+def _run(example, **params):
+    ex = jflex.examples.get_example(example)
+    model = ex.build(**params)
+    sol = jflex.simulate(model, 20.0, ts=np.linspace(0.0, 20.0, 2001))
+    return {k: np.asarray(v) for k, v in ex.outputs(sol).items()}
+
+
+@pytest.fixture(scope="module")
+def flexible_runs():
+    return {n: _run("spin-up", n_elements=n) for n in (1, 2, 5, 10)}
+
+
+def test_flexible_nonlinear_matches_reference(flexible_runs, reference):
+    ref = reference("spinup_flexible.csv")
+    out = flexible_runs[5]
+    np.testing.assert_allclose(out["t"], ref["t"], atol=1e-12)
+    peak, ref_peak = out["tip_transverse"].min(), ref["tip_transverse"].min()
+    assert ref_peak == pytest.approx(-0.57379, abs=1e-5)
+    assert abs(peak - ref_peak) / abs(ref_peak) < 5e-3
+    rmse = np.sqrt(np.mean((out["tip_transverse"] - ref["tip_transverse"]) ** 2))
+    assert rmse < 0.01 * abs(ref_peak)
+    # the axial tip motion is the foreshortening (minimum -1.882e-2 m at 6.74 s)
+    assert out["tip_axial"].min() == pytest.approx(ref["tip_axial"].min(), rel=0.02)
+
+
+def test_flexible_converges_with_elements(flexible_runs, reference):
+    ref = reference("spinup_flexible.csv")
+    peaks = {n: out["tip_transverse"].min() for n, out in flexible_runs.items()}
+    # successive refinements change the peak less and less; 5 -> 10 below 0.05 %
+    d12, d25, d510 = (abs(peaks[a] - peaks[b]) for a, b in ((1, 2), (2, 5), (5, 10)))
+    assert d510 < d25 < d12 or d510 < 1e-5
+    assert d510 / abs(peaks[10]) < 5e-4
+    # every element count is already within 0.5 % of the reference peak (paper: 1-2 enough)
+    for n, p in peaks.items():
+        assert abs(p - ref["tip_transverse"].min()) / abs(ref["tip_transverse"].min()) < 5e-3, n
+
+
+@pytest.mark.parametrize("formulation", ["nonlinear", "linear"])
+def test_stiff_both_formulations(formulation, reference):
+    ref = reference("spinup_stiff.csv")
+    out = _run("spin-up-stiff", n_elements=2, formulation=formulation)
+    peak, ref_peak = out["tip_transverse"].min(), ref["tip_transverse"].min()
+    assert ref_peak == pytest.approx(-1.9176e-3, rel=1e-3)
+    assert abs(peak - ref_peak) / abs(ref_peak) < 5e-3
+    rmse = np.sqrt(np.mean((out["tip_transverse"] - ref["tip_transverse"]) ** 2))
+    assert rmse < 0.01 * abs(ref_peak)
+
+
+def test_flexible_linear_fails_at_about_4s():
+    model = jflex.examples.spin_up_beam(formulation="linear", n_elements=5)
+    with pytest.raises(jflex.SimulationError, match=r"at t = 4\.\d+ s.*stiffening") as err:
+        jflex.simulate(model, 20.0)
+    assert "nonlinear" in str(err.value)
