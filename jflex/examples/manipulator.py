@@ -6,20 +6,12 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from .. import mbs
-from ..fem import Beam, BeamSection
 from ..solvers.static import static_equilibrium
+from ._common import BEAM_DOCS, make_beam
 from ._registry import Example, param_docs, register
 
 _DOCS = dict(
-    length=("m", "beam length L"),
-    area=("m^2", "cross-section area A"),
-    density=("kg/m^3", "density rho"),
-    second_moment=("m^4", "second moment of area, both bending planes"),
-    second_moment_y=("m^4", "Iy = int z^2 dA (bending along z_b); overrides second_moment"),
-    second_moment_z=("m^4", "Iz = int y^2 dA (bending along y_b); overrides second_moment"),
-    torsion_constant=("m^4", "torsion constant J (default Iy + Iz)"),
-    youngs_modulus=("Pa", "Young's modulus E"),
-    shear_modulus=("Pa", "shear modulus G"),
+    **BEAM_DOCS,
     tip_mass=("kg", "point mass at the tip (no rotary inertia)"),
     hub_radius=("m", "radius of the hub (pitch joint on its rim)"),
     gravity=("m/s^2", "gravity along -Y"),
@@ -28,9 +20,6 @@ _DOCS = dict(
     t_theta=("s", "start of the hub rotation"),
     t_beta=("s", "start of the pitch rotation"),
     smoothing=("s", "half-width of a cosine ramp of each rate jump (0: impulsive jumps)"),
-    n_elements=("", "number of beam elements"),
-    formulation=("", "'nonlinear' (foreshortening) or 'linear'"),
-    rotary_inertia=("", "Rayleigh (True) or Euler-Bernoulli (False) beam"),
 )
 
 
@@ -62,12 +51,20 @@ def spatial_manipulator(
     Root frame R_Y(theta) R_Z(beta) at R_Y(theta) (hub_radius, 0, 0); body "beam" along its
     x_b axis, "tip_mass" welded to its tip; gravity along -Y.
     """
-    Iy = second_moment if second_moment_y is None else second_moment_y
-    Iz = second_moment if second_moment_z is None else second_moment_z
-    section = BeamSection(
-        E=youngs_modulus, G=shear_modulus, rho=density, A=area, Iy=Iy, Iz=Iz, J=torsion_constant
+    beam = make_beam(
+        length=length,
+        area=area,
+        density=density,
+        second_moment=second_moment,
+        second_moment_y=second_moment_y,
+        second_moment_z=second_moment_z,
+        torsion_constant=torsion_constant,
+        youngs_modulus=youngs_modulus,
+        shear_modulus=shear_modulus,
+        n_elements=n_elements,
+        formulation=formulation,
+        rotary_inertia=rotary_inertia,
     )
-    beam = Beam(length, section, n_elements, formulation=formulation, rotary_inertia=rotary_inertia)
     theta = mbs.RateSteps((float(t_theta),), omega_theta, smoothing=float(smoothing))
     beta = mbs.RateSteps((float(t_beta),), omega_beta, smoothing=float(smoothing))
     bodies = [

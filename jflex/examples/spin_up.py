@@ -7,27 +7,16 @@ import inspect
 import jax.numpy as jnp
 
 from .. import mbs
-from ..fem import Beam, BeamSection
+from ._common import BEAM_DOCS, make_beam
 from ._registry import Example, param_docs, register
 
 _DOCS = dict(
-    length=("m", "beam length L"),
-    area=("m^2", "cross-section area A"),
-    density=("kg/m^3", "density rho"),
-    second_moment=("m^4", "second moment of area, both bending planes"),
-    second_moment_y=("m^4", "Iy = int z^2 dA (out-of-plane bending); overrides second_moment"),
-    second_moment_z=("m^4", "Iz = int y^2 dA (in-plane bending); overrides second_moment"),
-    torsion_constant=("m^4", "torsion constant J (default Iy + Iz)"),
-    youngs_modulus=("Pa", "Young's modulus E"),
-    shear_modulus=("Pa", "shear modulus G"),
+    **BEAM_DOCS,
     omega_s=("rad/s", "final hub rate"),
     T_s=("s", "spin-up time"),
     hub_radius=("m", "distance of the beam root from the hub axis"),
     tip_mass=("kg", "point mass at the tip (0: none)"),
     gravity=("m/s^2", "gravity along -Z, out of the plane of rotation"),
-    n_elements=("", "number of beam elements"),
-    formulation=("", "'nonlinear' (foreshortening) or 'linear'"),
-    rotary_inertia=("", "Rayleigh (True) or Euler-Bernoulli (False) beam"),
 )
 
 
@@ -56,12 +45,20 @@ def spin_up_beam(
     The hub turns about global +Z by theta(t) of eq. 4.1; the beam (body "beam") is clamped
     to the hub at `hub_radius` along the hub's x axis. All values in SI units.
     """
-    Iy = second_moment if second_moment_y is None else second_moment_y
-    Iz = second_moment if second_moment_z is None else second_moment_z
-    section = BeamSection(
-        E=youngs_modulus, G=shear_modulus, rho=density, A=area, Iy=Iy, Iz=Iz, J=torsion_constant
+    beam = make_beam(
+        length=length,
+        area=area,
+        density=density,
+        second_moment=second_moment,
+        second_moment_y=second_moment_y,
+        second_moment_z=second_moment_z,
+        torsion_constant=torsion_constant,
+        youngs_modulus=youngs_modulus,
+        shear_modulus=shear_modulus,
+        n_elements=n_elements,
+        formulation=formulation,
+        rotary_inertia=rotary_inertia,
     )
-    beam = Beam(length, section, n_elements, formulation=formulation, rotary_inertia=rotary_inertia)
     bodies = [
         mbs.RigidBody("hub", mass=0.0, markers={"rim": mbs.Frame((hub_radius, 0.0, 0.0))}),
         mbs.FlexibleBody("beam", beam),

@@ -3,6 +3,8 @@ implicit function theorem."""
 
 from __future__ import annotations
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, Float
@@ -12,12 +14,30 @@ from ..mbs import assemble
 from ..mbs.model import Model
 
 
-def _residual(q, args):
-    """Accelerations at rest: zero at equilibrium, and well scaled for Newton's tolerances.
-    Module-level so that repeated calls with a new model of the same structure reuse the
-    compiled solve."""
-    model, t = args
+def _accelerations(q, model, t):
+    """Accelerations at rest: zero at equilibrium."""
     return assemble.accelerations(model, q, jnp.zeros_like(q), t)
+
+
+@eqx.filter_jit
+def _preconditioner(model, q, t):
+    """LU factors of the Jacobian of the accelerations at the initial guess (constant)."""
+    return jax.lax.stop_gradient(
+        jax.scipy.linalg.lu_factor(jax.jacfwd(_accelerations)(q, model, t))
+    )
+
+
+def _residual(q, args):
+    """The accelerations at rest preconditioned by their Jacobian J0 at the initial guess.
+
+    Newton's iterates are affine invariant (the same as for the bare accelerations), but
+    optimistix stops only once |residual| < atol, and the round-off floor of the bare
+    accelerations (amplified by the small rotary inertia of a beam) lies above atol for a
+    cantilever of 4 or more elements. J0^-1 a(q) is in coordinate units, with a floor at
+    round-off of q. Module-level so that repeated calls with a new model of the same
+    structure reuse the compiled solve."""
+    model, t, lu = args
+    return jax.scipy.linalg.lu_solve(lu, _accelerations(q, model, t))
 
 
 def static_equilibrium(
@@ -45,7 +65,7 @@ def static_equilibrium(
         _residual,
         optx.Newton(rtol=rtol, atol=atol),
         q0,
-        args=(model, tt),
+        args=(model, tt, _preconditioner(model, q0, tt)),
         max_steps=max_steps,
         throw=False,
     )

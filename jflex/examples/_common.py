@@ -1,0 +1,44 @@
+"""What the paper's examples share: the beam's keyword parameters and their construction."""
+
+from __future__ import annotations
+
+from ..fem import Beam, BeamSection
+
+BEAM_DOCS = dict(
+    length=("m", "beam length L"),
+    area=("m^2", "cross-section area A"),
+    density=("kg/m^3", "density rho"),
+    second_moment=("m^4", "second moment of area, both bending planes"),
+    second_moment_y=("m^4", "Iy = int z^2 dA (bending along z_b); overrides second_moment"),
+    second_moment_z=("m^4", "Iz = int y^2 dA (bending along y_b); overrides second_moment"),
+    torsion_constant=("m^4", "torsion constant J (default Iy + Iz)"),
+    youngs_modulus=("Pa", "Young's modulus E"),
+    shear_modulus=("Pa", "shear modulus G"),
+    n_elements=("", "number of beam elements"),
+    formulation=("", "'nonlinear' (foreshortening) or 'linear'"),
+    rotary_inertia=("", "Rayleigh (True) or Euler-Bernoulli (False) beam"),
+)
+
+
+def make_beam(
+    *,
+    length,
+    area,
+    density,
+    second_moment,
+    second_moment_y,
+    second_moment_z,
+    torsion_constant,
+    youngs_modulus,
+    shear_modulus,
+    n_elements,
+    formulation,
+    rotary_inertia,
+) -> Beam:
+    """A clamped-free beam from the examples' keyword parameters (SI units)."""
+    Iy = second_moment if second_moment_y is None else second_moment_y
+    Iz = second_moment if second_moment_z is None else second_moment_z
+    section = BeamSection(
+        E=youngs_modulus, G=shear_modulus, rho=density, A=area, Iy=Iy, Iz=Iz, J=torsion_constant
+    )
+    return Beam(length, section, n_elements, formulation=formulation, rotary_inertia=rotary_inertia)
