@@ -1,0 +1,286 @@
+"""The ``jflex`` command line: ``jflex run``, ``jflex list``, ``jflex reproduce``.
+
+Exit codes: 0 success; 1 a simulation failed (partial results are still written) or, for
+``reproduce``, a case did not behave as expected; 2 a usage error (unknown example or
+parameter, bad value).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import textwrap
+
+__all__ = ["main", "build_parser"]
+
+EPILOG_RUN = """examples:
+  jflex run spin-up
+  jflex run spin-up --formulation linear --t1 6
+  jflex run spin-up-stiff --elements 3 --set omega_s=4 --set T_s=10
+  jflex run spatial-manipulator --set smoothing=0.025 --out manip
+
+Values given with --set are read as bool (true/false), int, float, none or a string.
+The reference comparison is made only when every physical parameter has its default
+(n_elements, formulation and rotary_inertia may differ); see `jflex list`.
+"""
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are raised (so main() can return the exit code)."""
+
+    def error(self, message):
+        self.print_usage(sys.stderr)
+        raise _UsageError(f"{self.prog}: error: {message}")
+
+
+class _UsageError(Exception):
+    pass
+
+
+def _assignment(text: str) -> tuple[str, str]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected name=value, got {text!r}")
+    k, v = text.split("=", 1)
+    k = k.strip()
+    if not k:
+        raise argparse.ArgumentTypeError(f"expected name=value, got {text!r}")
+    return k, v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not x > 0 or x != x or x == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return x
+
+
+def _positive_int(text: str) -> int:
+    try:
+        x = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if x < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return x
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="jflex",
+        description="jflex: a JAX engine for flexible multibody dynamics. Run the paper's "
+        "examples and compare them with the reference solutions.",
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    r = sub.add_parser(
+        "run",
+        help="simulate one example and write CSV, NPZ, JSON summary and plot",
+        description=textwrap.fill(
+            "Simulate one example and write DIR/<example>.csv (outputs with a units line), "
+            ".npz (states), .json (parameters, solver statistics, timings, comparison with "
+            "the reference) and .png (each output against the reference). A failed "
+            "simulation exits with code 1 and still writes the results up to the failure.",
+            78,
+        ),
+        epilog=EPILOG_RUN,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    r.add_argument("example", help="example name (see `jflex list`)")
+    r.add_argument(
+        "--set",
+        dest="set_",
+        metavar="NAME=VALUE",
+        action="append",
+        type=_assignment,
+        default=[],
+        help="set a builder parameter (SI units); repeatable",
+    )
+    r.add_argument("--elements", type=_positive_int, metavar="N", help="number of beam elements")
+    r.add_argument(
+        "--formulation",
+        choices=("linear", "nonlinear"),
+        help="beam formulation (default nonlinear)",
+    )
+    r.add_argument("--t1", type=_positive_float, metavar="T", help="end time [s]")
+    r.add_argument(
+        "--dt",
+        type=_positive_float,
+        metavar="DT",
+        help="spacing of the saved samples [s] (default the reference's, else 0.01)",
+    )
+    r.add_argument(
+        "--solver", choices=("implicit", "explicit"), default="implicit", help="integrator"
+    )
+    r.add_argument(
+        "--method",
+        help="integration method: kvaerno5 (default), kvaerno4, kvaerno3, implicit_euler; "
+        "explicit: tsit5 (default), dopri5, dopri8",
+    )
+    r.add_argument(
+        "--rtol", type=_positive_float, metavar="R", help="relative tolerance (default 1e-6)"
+    )
+    r.add_argument(
+        "--atol",
+        type=_positive_float,
+        metavar="A",
+        help="absolute tolerance (default 1e-8, or rtol * 1e-2 with --rtol)",
+    )
+    r.add_argument("--max-steps", type=_positive_int, metavar="N", help="step budget per segment")
+    r.add_argument(
+        "--out", default="results", metavar="DIR", help="output folder (default results)"
+    )
+    r.add_argument("--no-plot", action="store_true", help="do not write the PNG plot")
+    r.add_argument("--progress", action="store_true", help="show the integrator's progress bar")
+
+    ls = sub.add_parser(
+        "list",
+        help="list the examples and their parameters",
+        description="List the examples with their parameters, units and defaults.",
+    )
+    ls.add_argument("example", nargs="?", help="show only this example")
+
+    rp = sub.add_parser(
+        "reproduce",
+        help="run the paper's examples against the references and write REPORT.md",
+        description="Run the paper's examples (flexible spin-up nonlinear and linear, stiff "
+        "spin-up nonlinear and linear, spatial manipulator), compare each with its reference "
+        "and write <case>.csv/.json/.npz/.png and REPORT.md to the output folder. The "
+        "flexible linear spin-up is expected to diverge at about 4 s.",
+    )
+    rp.add_argument(
+        "--out", default="results", metavar="DIR", help="output folder (default results)"
+    )
+    rp.add_argument(
+        "--quick", action="store_true", help="shorter end times (smoke test, a few minutes)"
+    )
+    rp.add_argument("--no-plot", action="store_true", help="do not write plots")
+    return p
+
+
+def _err(msg: str) -> None:
+    sys.stderr.write(f"jflex: error: {msg}\n")
+
+
+def _cmd_list(args) -> int:
+    from jflex.examples import EXAMPLES, get_example
+
+    names = [args.example] if args.example else list(EXAMPLES)
+    exs = [get_example(n) for n in names]
+    for ex in exs:
+        print(f"{ex.name}: {ex.description}")
+        print(f"  end time t1 = {ex.t1:g} s; reference: {ex.reference or 'none'}")
+        outs = ", ".join(f"{k} [{u}]" if u else k for k, u in ex.units.items())
+        print(f"  outputs: {outs}")
+        print("  parameters:")
+        params = ex.parameters()
+        w = max(len(p.name) for p in params)
+        for p in params:
+            d = p.default
+            if hasattr(d, "shape") and not isinstance(d, (str, bool)):
+                d = float(d)
+            ds = f"{d:g}" if isinstance(d, float) else repr(d) if isinstance(d, str) else str(d)
+            unit = f"[{p.unit}]" if p.unit else ""
+            print(f"    {p.name:<{w}}  {ds:>11} {unit:<8} {p.doc}")
+        print()
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from jflex.examples import get_example
+
+    from .reproduce import format_run, parse_value, run_example
+
+    ex = get_example(args.example)
+    params = {}
+    for k, v in args.set_:
+        if k in params:
+            raise ValueError(f"parameter {k!r} set twice")
+        params[k] = parse_value(v)
+    for key, val, opt in (
+        ("n_elements", args.elements, "--elements"),
+        ("formulation", args.formulation, "--formulation"),
+    ):
+        if val is None:
+            continue
+        if key in params and params[key] != val:
+            raise ValueError(f"{opt} {val} contradicts --set {key}={params[key]}")
+        params[key] = val
+    ex.check_parameters(params)
+    res = run_example(
+        ex,
+        params,
+        t1=args.t1,
+        dt=args.dt,
+        solver=args.solver,
+        method=args.method,
+        rtol=args.rtol,
+        atol=args.atol,
+        max_steps=args.max_steps,
+        out=args.out,
+        plot=not args.no_plot,
+        progress=args.progress,
+        log=lambda m: (sys.stderr.write(m + "\n"), sys.stderr.flush()),
+    )
+    print(format_run(res))
+    if not res.ok:
+        _err(res.error or "simulation failed")
+        return 1
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    from .reproduce import report_table, reproduce
+
+    done = reproduce(out=args.out, quick=args.quick, plot=not args.no_plot)
+    print(report_table(done))
+    bad = [cr.case.name for cr in done if not cr.as_expected]
+    if bad:
+        _err(f"cases not as expected: {', '.join(bad)}")
+        return 1
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``jflex`` console script; returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as e:
+        sys.stderr.write(f"{e}\n")
+        return 2
+    except SystemExit as e:  # --help
+        return e.code if isinstance(e.code, int) else 0
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        if args.command == "list":
+            return _cmd_list(args)
+        if args.command == "run":
+            return _cmd_run(args)
+        if args.command == "reproduce":
+            return _cmd_reproduce(args)
+    except ValueError as e:
+        _err(str(e))
+        return 2
+    except OSError as e:
+        _err(str(e))
+        return 1
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return 130
+    except Exception as e:
+        from jflex import SimulationError
+
+        if isinstance(e, SimulationError):
+            _err(str(e))
+            return 1
+        raise
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,278 @@
+"""The command line (`jflex run`, `jflex list`, `jflex reproduce`) and its result files.
+
+Simulations are tiny (spin-up beam, 1 element, 0.5 s): one in a subprocess through the
+console script, the others in this process sharing one compilation (same model structure
+and save times; only traced parameter values differ)."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from jflex import cli
+from jflex import reproduce as rp
+from jflex import results as R
+from jflex.examples import get_example
+
+TINY = ["--elements", "1", "--t1", "0.5"]
+# spins the 1-element beam up so fast that it leaves the small-deformation range at ~0.08 s
+DIVERGING = ["--set", "omega_s=200", "--set", "T_s=0.3"]
+
+
+def _jflex_cmd():
+    exe = shutil.which("jflex")
+    return [exe] if exe else [sys.executable, "-m", "jflex.cli"]
+
+
+# ---------------------------------------------------------------------------------------
+# argument handling (no simulation)
+
+
+@pytest.mark.parametrize(
+    "argv", [["--help"], ["run", "--help"], ["list", "-h"], ["reproduce", "--help"]]
+)
+def test_help(argv, capsys):
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "usage: jflex" in out
+
+
+def test_no_command_is_usage_error(capsys):
+    assert cli.main([]) == 2
+
+
+def test_list_prints_parameters_units_defaults(capsys):
+    assert cli.main(["list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("spin-up", "spin-up-stiff", "spatial-manipulator"):
+        assert f"{name}:" in out
+    assert "youngs_modulus" in out and "[Pa]" in out and "7e+10" in out
+    assert "tip_mass" in out and "[kg]" in out
+    assert "outputs: t [s], tip_transverse [m], tip_axial [m]" in out
+    assert cli.main(["list", "spin-up-stiff"]) == 0
+    out = capsys.readouterr().out
+    assert "spatial-manipulator" not in out
+    assert "length" in out and "3 [m]" in out
+
+
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (["run", "spin-upp"], "did you mean 'spin-up'"),
+        (["list", "manipulator-spatial"], "unknown example"),
+        (["run", "spin-up", "--set", "lenght=3"], "did you mean 'length'"),
+        (["run", "spin-up", "--set", "omega_s=fast"], "expects a number"),
+        (["run", "spin-up", "--set", "rotary_inertia=3"], "expects true or false"),
+        (["run", "spin-up", "--set", "n_elements=2.5"], "expects an integer"),
+        (["run", "spin-up", "--set", "length=-1", "--elements", "1"], "length"),
+        (["run", "spin-up", "--set", "density=0", "--elements", "1"], "rho"),
+        (["run", "spin-up", "--set", "length"], "expected name=value"),
+        (["run", "spin-up", "--elements", "0"], "--elements"),
+        (["run", "spin-up", "--formulation", "quadratic"], "invalid choice"),
+        (["run", "spin-up", "--t1", "-1"], "positive"),
+        (["run", "spin-up", "--set", "n_elements=2", "--elements", "3"], "contradicts"),
+        (["run", "spin-up", "--solver", "explicit", "--method", "kvaerno5"], "unknown explicit"),
+        (["frobnicate"], "invalid choice"),
+    ],
+)
+def test_bad_arguments_exit_2(argv, expected, capsys, tmp_path):
+    assert cli.main([*argv, "--out", str(tmp_path)] if argv[0] == "run" else argv) == 2
+    err = capsys.readouterr().err
+    assert expected in err
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_bad_value_names_the_field(capsys, tmp_path):
+    assert cli.main(["run", "spin-up", "--set", "length=-1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "length must be finite and positive" in err and "-1" in err
+
+
+# ---------------------------------------------------------------------------------------
+# helpers
+
+
+def test_parse_value():
+    assert rp.parse_value("3") == 3 and isinstance(rp.parse_value("3"), int)
+    assert rp.parse_value("1e-3") == 1e-3
+    assert rp.parse_value("True") is True and rp.parse_value("no") is False
+    assert rp.parse_value("none") is None
+    assert rp.parse_value("linear") == "linear"
+    assert rp.parse_value("pi") == pytest.approx(math.pi)
+
+
+def test_reference_applies_only_for_default_physics():
+    ex = get_example("spin-up")
+    assert rp.reference_applies(ex, {})
+    assert rp.reference_applies(ex, {"n_elements": 2, "formulation": "linear"})
+    assert rp.reference_applies(ex, {"length": 10.0, "omega_s": 6})  # equal to the defaults
+    assert not rp.reference_applies(ex, {"length": 9.0})
+    assert not rp.reference_applies(ex, {"second_moment_z": 1e-7})
+    _, over = rp.resolve_parameters(ex, {"length": 10, "rotary_inertia": False})
+    assert over == {"length": 10.0, "rotary_inertia": False}
+    assert isinstance(over["length"], float)
+
+
+def test_save_times():
+    ts = rp.save_times(0.5, 0.01)
+    assert ts.size == 51 and ts[0] == 0.0 and ts[-1] == 0.5
+    assert np.allclose(np.diff(ts), 0.01)
+    ts = rp.save_times(0.25, 0.1)
+    assert np.allclose(ts, [0.0, 0.1, 0.2, 0.25])
+    with pytest.raises(ValueError):
+        rp.save_times(1.0, 0.0)
+
+
+def test_csv_roundtrip_and_compare(tmp_path):
+    t = np.linspace(0.0, 1.0, 11)
+    cols = {"t": t, "a": np.sin(t), "b": -(t**2)}
+    p = R.write_csv(tmp_path / "x.csv", cols, {"t": "s", "a": "m", "b": "rad"}, notes=["hello"])
+    lines = p.read_text().splitlines()
+    assert lines[0] == "# t [s], a [m], b [rad]"
+    assert lines[1] == "# hello"
+    assert lines[2] == "t,a,b"
+    back = R.read_csv(p)
+    assert list(back) == ["t", "a", "b"] and np.allclose(back["b"], cols["b"])
+    assert R.read_csv_units(p) == {"t": "s", "a": "m", "b": "rad"}
+    assert np.allclose(np.loadtxt(p, delimiter=",", skiprows=3), np.stack(list(cols.values()), 1))
+
+    # reference: finer grid, b offset by 0.1 -> RMSE = max error = 0.1 exactly
+    tr = np.linspace(0.0, 2.0, 201)
+    ref = {"t": tr, "a": np.sin(tr), "b": -(tr**2) + 0.1}
+    c = R.compare(cols, ref)
+    assert c["n_points"] == 11 and c["t_end"] == 1.0
+    assert c["columns"]["a"]["rmse"] < 1e-4
+    mb = c["columns"]["b"]
+    assert mb["rmse"] == pytest.approx(0.1) and mb["max_error"] == pytest.approx(0.1)
+    assert mb["peak"] == pytest.approx(-1.0) and mb["t_peak"] == 1.0
+    # reference peak over the compared window only (t <= 1), from its own samples
+    assert mb["ref_peak"] == pytest.approx(-0.9) and mb["t_ref_peak"] == pytest.approx(1.0)
+
+    # a failed run: rows past the failure are non-finite and are not compared
+    cols["a"][6:] = np.inf
+    assert R.valid_rows(cols) == 6
+    c = R.compare(cols, ref)
+    assert c["n_points"] == 6 and c["t_end"] == pytest.approx(0.5)
+    assert math.isfinite(c["columns"]["a"]["rmse"])
+
+
+def test_json_handles_numpy(tmp_path):
+    p = R.write_json(tmp_path / "s.json", {"a": np.float64(1.5), "b": np.arange(3), "c": math.nan})
+    assert json.loads(p.read_text()) == {"a": 1.5, "b": [0, 1, 2], "c": None}
+
+
+# ---------------------------------------------------------------------------------------
+# runs
+
+
+def test_run_console_script(tmp_path):
+    """The installed `jflex` command end to end (fresh process: compiles once)."""
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [*_jflex_cmd(), "run", "spin-up", *TINY, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    for ext in ("csv", "png", "json", "npz"):
+        assert (out / f"spin-up.{ext}").is_file()
+    lines = (out / "spin-up.csv").read_text().splitlines()
+    assert lines[0] == "# t [s], tip_transverse [m], tip_axial [m]"
+    assert lines[1] == "t,tip_transverse,tip_axial"
+    data = R.read_csv(out / "spin-up.csv")
+    assert list(data) == ["t", "tip_transverse", "tip_axial"]
+    assert data["t"].size == 51 and data["t"][-1] == pytest.approx(0.5)
+    # the tip lags the hub: v < 0, about -1.8 mm at 0.5 s (reference -1.815 mm)
+    assert -2.5e-3 < data["tip_transverse"][-1] < -1.2e-3
+    s = json.loads((out / "spin-up.json").read_text())
+    assert s["result"]["ok"] and s["parameters"]["n_elements"] == 1
+    assert s["parameters"]["length"] == 10.0 and s["overrides"] == {"n_elements": 1}
+    assert s["solver"]["method"] == "kvaerno5" and s["stats"]["num_steps"] > 0
+    assert s["timings"]["simulate_s"] > 0
+    m = s["comparison"]["columns"]["tip_transverse"]
+    assert s["reference"] == "spinup_flexible.csv" and m["rmse"] < 1e-4
+    with np.load(out / "spin-up.npz") as z:
+        assert z["q"].shape[0] == 51 and "out_tip_axial" in z
+    assert "vs reference spinup_flexible.csv" in proc.stdout
+    assert "tip_transverse: peak" in proc.stdout
+    assert "simulating" in proc.stderr
+
+
+def test_run_other_parameters_have_no_reference(tmp_path, capsys):
+    out = tmp_path / "o"
+    argv = ["run", "spin-up", *TINY, "--set", "omega_s=5.5", "--no-plot", "--out", str(out)]
+    assert cli.main(argv) == 0
+    assert "no reference for these parameters" in capsys.readouterr().out
+    assert (out / "spin-up.csv").is_file() and not (out / "spin-up.png").exists()
+    s = json.loads((out / "spin-up.json").read_text())
+    assert s["comparison"] is None and s["reference_note"] == "no reference for these parameters"
+    assert s["parameters"]["omega_s"] == 5.5
+
+
+def test_run_failure_exit_1_partial_results(tmp_path, capsys):
+    out = tmp_path / "f"
+    assert cli.main(["run", "spin-up", *TINY, *DIVERGING, "--out", str(out)]) == 1
+    cap = capsys.readouterr()
+    assert "simulation failed at t = " in cap.err
+    assert "FAILED" in cap.out
+    lines = (out / "spin-up.csv").read_text().splitlines()
+    assert lines[0].startswith("# t [s]") and lines[1].startswith("# partial")
+    data = R.read_csv(out / "spin-up.csv")
+    s = json.loads((out / "spin-up.json").read_text())
+    t_end = s["result"]["t_end"]
+    assert not s["result"]["ok"] and s["result"]["name"] == "deformation_limit"
+    assert 0.0 < t_end < 0.5
+    assert 1 < data["t"].size < 51 and data["t"][-1] <= t_end
+    assert np.all(np.isfinite(data["tip_transverse"]))
+    assert (out / "spin-up.png").is_file()
+
+
+def test_reproduce_with_tiny_cases(tmp_path, capsys, monkeypatch):
+    cases = (
+        rp.Case("tiny", "spin-up", {"n_elements": 1}, t1=0.5, primary="tip_transverse"),
+        rp.Case(
+            "tiny-diverging",
+            "spin-up",
+            {"n_elements": 1, "omega_s": 200.0, "T_s": 0.3},
+            t1=0.5,
+            expect_failure=True,
+        ),
+    )
+    monkeypatch.setattr(rp, "CASES", cases)
+    out = tmp_path / "r"
+    assert cli.main(["reproduce", "--out", str(out)]) == 0
+    cap = capsys.readouterr()
+    assert "[1/2] tiny" in cap.err and "[2/2] tiny-diverging" in cap.err
+    assert "| case | elements | formulation | status |" in cap.out
+    report = (out / "REPORT.md").read_text()
+    assert "| tiny | 1 | nonlinear | ok |" in report
+    assert "diverged at t = 0.0" in report and "(expected)" in report
+    assert "no reference for these parameters" in report
+    assert "All cases behaved as expected." in report
+    for stem in ("tiny", "tiny-diverging"):
+        for ext in ("csv", "json", "png"):
+            assert (out / f"{stem}.{ext}").is_file()
+    assert (out / "compare-spin-up.png").is_file()
+
+    # a case that does not behave as expected makes the exit code 1
+    done = rp.reproduce(
+        out=tmp_path / "r2",
+        cases=cases[:1]
+        + (rp.Case("tiny-should-fail", "spin-up", {"n_elements": 1}, t1=0.5, expect_failure=True),),
+        plot=False,
+    )
+    assert [cr.as_expected for cr in done] == [True, False]
+    assert "expected to diverge!" in done[1].status
+    # a broken case is reported and the others still run
+    done = rp.reproduce(
+        out=tmp_path / "r3", cases=(rp.Case("broken", "spin-up", {"length": -1.0}),), plot=False
+    )
+    assert done[0].run is None and "length" in done[0].status
+    assert "broken" in (tmp_path / "r3" / "REPORT.md").read_text()
