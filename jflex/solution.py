@@ -68,7 +68,7 @@ class Solution(eqx.Module):
         b.beam.locate(frac)
         qf = self.model.elastic_coords(self.q, body)
         u = jax.vmap(lambda q: b.beam.displacement_at(q, frac))(qf)
-        return u - jnp.array([frac * b.beam.length, 0.0, 0.0])
+        return u - jnp.array([frac * b.beam.length, 0.0, 0.0])[None, :]
 
     def kinetic_energy(self) -> Float[Array, " T"]:
         return self._map(lambda t, q, qd: assemble.kinetic_energy(self.model, q, qd, t))
