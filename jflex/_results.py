@@ -18,8 +18,7 @@ class RESULTS(eqx.Enumeration):
     non_finite = "The state became NaN or infinite."
     deformation_limit = (
         "A beam's elastic deflection left the small-deformation range of the FFR beam "
-        "(see `deformation_limit`); the solution is no longer physical. The linear "
-        "formulation lacks geometric stiffening: use formulation='nonlinear'."
+        "(see `deformation_limit`); the solution is no longer physical."
     )
     stiffening_limit = (
         "A beam with the linear formulation reached the point where the geometric "
@@ -41,3 +40,11 @@ def result_message(code) -> str:
 def result_code(name: str) -> int:
     """Integer code of a named result, e.g. ``result_code("deformation_limit")``."""
     return int(getattr(RESULTS, name)._value)
+
+
+def result_name(code) -> str:
+    """Name of an integer result code, e.g. "deformation_limit"."""
+    for name, item in RESULTS._name_to_item.items():
+        if int(item._value) == int(code):
+            return name
+    raise ValueError(f"unknown result code {code!r}")

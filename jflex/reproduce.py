@@ -273,15 +273,9 @@ class RunResult:
 
 
 def _result_name(code: int) -> str:
-    from ._results import RESULTS
+    from ._results import result_name
 
-    try:
-        for name, item in RESULTS._name_to_item.items():
-            if int(item._value) == int(code):
-                return name
-    except AttributeError:
-        pass
-    return str(code)
+    return result_name(code)
 
 
 _SHORT_REASONS = {
@@ -414,18 +408,12 @@ def run_example(
     c1 = _CompileTimer.total
     t = time.perf_counter()
     with Heartbeat(f"{stem}: simulating", enabled=heartbeat and not progress):
-        try:
-            sol = jflex.simulate(
-                model, t1, y0=y0, ts=ts, solver=solver_obj, progress=progress, **sim_kw
-            )
-        except jflex.SimulationError as e:
-            error = str(e)
-            timings["simulate_s"] = time.perf_counter() - t
+        sol = jflex.simulate(
+            model, t1, y0=y0, ts=ts, solver=solver_obj, progress=progress, throw=False, **sim_kw
+        )
+        error = sol.failure_message() or None
+        if error:
             log(f"{stem}: {error}")
-            log(f"{stem}: rerunning with throw=False to keep the results up to the failure")
-            t = time.perf_counter()
-            sol = jflex.simulate(model, t1, y0=y0, ts=ts, solver=solver_obj, throw=False, **sim_kw)
-            timings["rerun_s"] = time.perf_counter() - t
     if "simulate_s" not in timings:
         timings["simulate_s"] = time.perf_counter() - t
     timings["compile_s"] = _CompileTimer.total - c1
@@ -439,8 +427,6 @@ def run_example(
     code = int(sol.result)
     name = _result_name(code)
     ok = error is None and bool(sol.ok)
-    if error is None and not ok:  # not expected: simulate raises on failure
-        error = f"simulation failed at t = {float(sol.t_end):.4g} s: {sol.message}"
     t_end = float(sol.t_end)
     stats = {k: int(np.asarray(v)) for k, v in sol.stats.items()}
 

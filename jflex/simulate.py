@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._results import RESULTS, SimulationError, result_message
+from ._results import RESULTS, SimulationError
 from .mbs import assemble
 from .mbs.body import FlexibleBody
 from .mbs.model import Model
@@ -66,7 +66,9 @@ def _momentum_jump(model, y, tk):
 
 
 @eqx.filter_jit
-def _integrate(model, y0, ts, bounds, solver, max_steps, limit, stiff_limit, progress, dt0, adjoint):
+def _integrate(
+    model, y0, ts, bounds, solver, max_steps, limit, stiff_limit, progress, dt0, adjoint
+):
     """Integrate over the segments between `bounds` (driver rate jumps) with one compiled
     diffeqsolve, scanned over the segments."""
     n, n_seg, n_ts = model.n_coords, bounds.shape[0] - 1, ts.shape[0]
@@ -133,8 +135,8 @@ def _integrate(model, y0, ts, bounds, solver, max_steps, limit, stiff_limit, pro
         jnp.full((n_ts, 2 * n), jnp.inf),
         stats,
     )
-    (_, result, t_end, ys, stats), _ = jax.lax.scan(segment, carry, jnp.arange(n_seg))
-    return ys, result, t_end, stats
+    (y_end, result, t_end, ys, stats), _ = jax.lax.scan(segment, carry, jnp.arange(n_seg))
+    return ys, y_end, result, t_end, stats
 
 
 def simulate(
@@ -204,7 +206,7 @@ def simulate(
             f"{qd0.shape}"
         )
     adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
-    ys, result, t_end, stats = _integrate(
+    ys, y_end, result, t_end, stats = _integrate(
         model,
         jnp.concatenate([q0, qd0]),
         jnp.asarray(ts_np),
@@ -222,41 +224,19 @@ def simulate(
         ts=jnp.asarray(ts_np),
         q=ys[:, :n],
         qd=ys[:, n:],
+        q_end=y_end[:n],
+        qd_end=y_end[n:],
         result=result,
         t_end=t_end,
         stats=stats,
         model=model,
+        limits=(deformation_limit, stiffening_limit),
     )
     if throw:
-        _raise_on_failure(sol, deformation_limit, stiffening_limit)
+        try:
+            msg = sol.failure_message()
+        except (TypeError, jax.errors.ConcretizationTypeError):
+            msg = None  # traced (under jit/vmap/grad): inspect sol.result instead
+        if msg:
+            raise SimulationError(msg)
     return sol
-
-
-def _raise_on_failure(sol: Solution, limit, stiff_limit):
-    try:
-        code = int(sol.result)
-    except (TypeError, jax.errors.ConcretizationTypeError):
-        return  # traced (under jit/vmap/grad): inspect sol.result instead
-    if code == RESULTS.successful._value:
-        return
-    msg = result_message(code)
-    t_end = float(sol.t_end)
-    detail = ""
-    model = sol.model
-    if code in (RESULTS.deformation_limit._value, RESULTS.stiffening_limit._value):
-        y_end = _state_at_end(sol)
-        if code == RESULTS.deformation_limit._value:
-            r, what = deformation_ratios(model, y_end), f"deflection / length, limit {limit:g}"
-        else:
-            r, what = stiffening_ratios(model, y_end), f"stiffening ratio, limit {stiff_limit:g}"
-        names = model.flexible_bodies()
-        worst = int(np.argmax(np.asarray(r)))
-        detail = f" Body {names[worst]!r}: {what}: {float(r[worst]):.3g}."
-    raise SimulationError(f"simulation failed at t = {t_end:.4g} s: {msg}{detail}")
-
-
-def _state_at_end(sol: Solution):
-    """Last finite saved coordinates (the state just before the failure)."""
-    q = np.asarray(sol.q)
-    ok = np.all(np.isfinite(q), axis=1)
-    return jnp.asarray(q[np.nonzero(ok)[0][-1]] if ok.any() else q[0])

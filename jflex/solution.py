@@ -18,16 +18,21 @@ class Solution(eqx.Module):
 
     **Fields:** `ts` (T,) [s]; `q`, `qd` (T, n) generalized coordinates and rates; `result`
     a :class:`jflex.RESULTS` code (int); `t_end` time reached [s]; `stats` solver counters
-    (steps, accepted, rejected); `model` the simulated model.
+    (steps, accepted, rejected); `q_end`, `qd_end` the state at `t_end` (where a failed
+    run stopped); `model` the simulated model; `limits` the (deformation, stiffening)
+    limits it ran with.
     """
 
     ts: Float[Array, " T"]
     q: Float[Array, "T n"]
     qd: Float[Array, "T n"]
+    q_end: Float[Array, " n"]
+    qd_end: Float[Array, " n"]
     result: Int[Array, ""]
     t_end: Float[Array, ""]
     stats: dict
     model: Model
+    limits: tuple = eqx.field(static=True, default=(None, None))
 
     @property
     def ok(self) -> bool:
@@ -37,25 +42,44 @@ class Solution(eqx.Module):
     def message(self) -> str:
         return result_message(self.result)
 
-    def _map(self, fn):
-        return jax.vmap(fn)(self.ts, self.q, self.qd)
+    def failure_message(self) -> str:
+        """Empty for a successful run; otherwise what :class:`jflex.SimulationError` says:
+        when the run stopped and why, naming the beam at fault for the monitors."""
+        code = int(self.result)
+        if code == RESULTS.successful._value:
+            return ""
+        msg = result_message(code)
+        model, (d_lim, s_lim) = self.model, self.limits
+        detail = ""
+        if code in (RESULTS.deformation_limit._value, RESULTS.stiffening_limit._value):
+            from .simulate import deformation_ratios, stiffening_ratios
+
+            names = model.flexible_bodies()
+            if code == RESULTS.deformation_limit._value:
+                r, what = (
+                    deformation_ratios(model, self.q_end),
+                    f"deflection / length {{:.3g}} > {d_lim:g}",
+                )
+            else:
+                r, what = (
+                    stiffening_ratios(model, self.q_end),
+                    f"stiffening ratio {{:.3g}} > {s_lim:g}",
+                )
+            worst = int(jnp.argmax(r))
+            beam = model.bodies[model.body_index(names[worst])].beam
+            detail = f" Beam {names[worst]!r}: {what.format(float(r[worst]))}."
+            if beam.formulation == "linear" and code == RESULTS.deformation_limit._value:
+                detail += " The linear formulation lacks geometric stiffening: try 'nonlinear'."
+        return f"simulation failed at t = {float(self.t_end):.4g} s: {msg}{detail}"
 
     def marker_position(self, marker: str, frame: str | None = None) -> Float[Array, "T 3"]:
         """Position [m] of a marker ("body" or "body.marker") over time, in global axes or,
         with `frame` = another marker, relative to that frame and in its axes."""
-
-        def f(t, q, qd):
-            r, _ = assemble.marker_pose(self.model, q, t, marker)
-            if frame is None:
-                return r
-            r0, A0 = assemble.marker_pose(self.model, q, t, frame)
-            return A0.T @ (r - r0)
-
-        return self._map(f)
+        return _marker_positions(self.model, self.ts, self.q, marker, frame)
 
     def marker_orientation(self, marker: str) -> Float[Array, "T 3 3"]:
         """Global axes (3, 3) of a marker over time."""
-        return self._map(lambda t, q, qd: assemble.marker_pose(self.model, q, t, marker)[1])
+        return _marker_orientations(self.model, self.ts, self.q, marker)
 
     def tip_deflection(self, body: str, x: float | None = None) -> Float[Array, "T 3"]:
         """Elastic displacement [m] of the beam's centre-line point x (default the tip) in
@@ -63,26 +87,64 @@ class Solution(eqx.Module):
         b = self.model.body(body)
         if not isinstance(b, FlexibleBody):
             raise ValueError(f"body {body!r} is not a beam")
-        L = float(b.beam.length)
-        frac = 1.0 if x is None else float(x) / L
+        frac = 1.0 if x is None else float(x) / float(b.beam.length)
         b.beam.locate(frac)
-        qf = self.model.elastic_coords(self.q, body)
-        u = jax.vmap(lambda q: b.beam.displacement_at(q, frac))(qf)
-        return u - jnp.array([frac * b.beam.length, 0.0, 0.0])[None, :]
+        return _tip_deflections(self.model, self.q, body, frac)
 
     def kinetic_energy(self) -> Float[Array, " T"]:
-        return self._map(lambda t, q, qd: assemble.kinetic_energy(self.model, q, qd, t))
+        """Kinetic energy [J] of the absolute motion over time."""
+        return _energies(self.model, self.ts, self.q, self.qd)[0]
 
     def strain_energy(self) -> Float[Array, " T"]:
-        return self._map(lambda t, q, qd: assemble.strain_energy(self.model, q))
+        """Strain energy [J] of the beams and joint springs over time."""
+        return _energies(self.model, self.ts, self.q, self.qd)[1]
 
     def potential_energy(self) -> Float[Array, " T"]:
         """Gravity potential plus strain energy [J]."""
-        return self._map(
-            lambda t, q, qd: (
-                assemble.gravity_energy(self.model, q, t) + assemble.strain_energy(self.model, q)
-            )
-        )
+        _, U, V = _energies(self.model, self.ts, self.q, self.qd)
+        return U + V
 
     def total_energy(self) -> Float[Array, " T"]:
-        return self.kinetic_energy() + self.potential_energy()
+        """Kinetic + strain + gravity energy [J] (constant for a conservative model)."""
+        T, U, V = _energies(self.model, self.ts, self.q, self.qd)
+        return T + U + V
+
+
+# jitted accessors: module-level, so repeated calls reuse their compilation
+
+
+@eqx.filter_jit
+def _marker_positions(model, ts, q, marker, frame):
+    def f(t, qi):
+        r, _ = assemble.marker_pose(model, qi, t, marker)
+        if frame is None:
+            return r
+        r0, A0 = assemble.marker_pose(model, qi, t, frame)
+        return A0.T @ (r - r0)
+
+    return jax.vmap(f)(ts, q)
+
+
+@eqx.filter_jit
+def _marker_orientations(model, ts, q, marker):
+    return jax.vmap(lambda t, qi: assemble.marker_pose(model, qi, t, marker)[1])(ts, q)
+
+
+@eqx.filter_jit
+def _tip_deflections(model, q, body, frac):
+    beam = model.body(body).beam
+    qf = model.elastic_coords(q, body)
+    u = jax.vmap(lambda qi: beam.displacement_at(qi, frac))(qf)
+    return u - jnp.stack([frac * beam.length, jnp.zeros(()), jnp.zeros(())])[None, :]
+
+
+@eqx.filter_jit
+def _energies(model, ts, q, qd):
+    def f(t, qi, qdi):
+        return (
+            assemble.kinetic_energy(model, qi, qdi, t),
+            assemble.strain_energy(model, qi),
+            assemble.gravity_energy(model, qi, t),
+        )
+
+    return jax.vmap(f)(ts, q, qd)
