@@ -88,9 +88,9 @@ def _integrate(
     meter = diffrax.TqdmProgressMeter() if progress else diffrax.NoProgressMeter()
 
     def segment(carry, k):
-        y, result, t_end, ys_out, stats = carry
+        y_in, result, t_end, ys_out, stats = carry
         ta, tb = bounds[k], bounds[k + 1]
-        y = jnp.where(k > 0, _momentum_jump(model, y, ta), y)
+        y = jnp.where(k > 0, _momentum_jump(model, y_in, ta), y_in)
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(_vector_field),
             solver.diffrax_solver(),
@@ -124,7 +124,9 @@ def _integrate(
         result = jnp.where(seg_ok, code, result)
         t_end = jnp.where(seg_ok, sol.ts[last], t_end)
         stats = {key: stats[key] + sol.stats[key] for key in stats}
-        return (sol.ys[last], result, t_end, ys_out, stats), None
+        # after a failure, carry the state where it stopped (reported as q_end, qd_end)
+        y_out = jnp.where(seg_ok, sol.ys[last], y_in)
+        return (y_out, result, t_end, ys_out, stats), None
 
     zero = jnp.zeros((), dtype=jnp.int64 if jax.config.jax_enable_x64 else jnp.int32)
     stats = {"num_steps": zero, "num_accepted_steps": zero, "num_rejected_steps": zero}

@@ -65,10 +65,14 @@ class Model(eqx.Module):
         gravity: ArrayLike = (0.0, 0.0, 0.0),
     ):
         bodies, joints, loads = tuple(bodies), tuple(joints), tuple(loads)
-        names = [b.name for b in bodies]
         for b in bodies:
             if not isinstance(b, AbstractBody):
                 raise ValueError(f"{b!r} is not a body")
+        for j in joints:
+            if not isinstance(j, Joint):
+                raise ValueError(f"{j!r} is not a joint")
+        names = [b.name for b in bodies]
+        for b in bodies:
             if b.name == GROUND:
                 raise ValueError("'ground' is reserved for the fixed frame; rename that body")
             if names.count(b.name) > 1:

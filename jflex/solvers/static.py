@@ -21,10 +21,15 @@ def _accelerations(q, model, t):
 
 @eqx.filter_jit
 def _preconditioner(model, q, t):
-    """LU factors of the Jacobian of the accelerations at the initial guess (constant)."""
-    return jax.lax.stop_gradient(
-        jax.scipy.linalg.lu_factor(jax.jacfwd(_accelerations)(q, model, t))
+    """LU factors of the Jacobian J0 of the accelerations at the initial guess (constant);
+    of the identity where J0 is singular (Newton then fails as it would without it)."""
+    J = jax.jacfwd(_accelerations)(q, model, t)
+    d = jnp.abs(jnp.diag(jax.scipy.linalg.lu_factor(J)[0]))
+    singular = ~jnp.all(jnp.isfinite(d)) | (
+        jnp.min(d, initial=jnp.inf) <= 1e-14 * jnp.max(d, initial=0.0)
     )
+    J = jnp.where(singular, jnp.eye(J.shape[0]), J)
+    return jax.lax.stop_gradient(jax.scipy.linalg.lu_factor(J))
 
 
 def _residual(q, args):

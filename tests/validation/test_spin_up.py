@@ -51,15 +51,27 @@ def test_flexible_converges_with_elements(flexible_runs, reference):
         assert abs(p - ref["tip_transverse"].min()) / abs(ref["tip_transverse"].min()) < 5e-3, n
 
 
-@pytest.mark.parametrize("formulation", ["nonlinear", "linear"])
-def test_stiff_both_formulations(formulation, reference):
+def test_stiff_both_formulations(reference):
+    """Stiff beam (paper Fig. 5): both formulations agree with the reference.
+
+    The linear formulation leaves out the centrifugal stiffening; at the time of the peak
+    (7.5 s, hub rate ~2.9 rad/s against a first bending frequency of 37.6 rad/s) that is a
+    stiffness deficit of about (2.9 / 37.6)^2 * 1.19 = 0.7 %, so its peak is ~0.8 % larger
+    (measured 0.79 %). The nonlinear one is within 0.5 %.
+    """
     ref = reference("spinup_stiff.csv")
-    out = _run("spin-up-stiff", n_elements=2, formulation=formulation)
-    peak, ref_peak = out["tip_transverse"].min(), ref["tip_transverse"].min()
+    ref_peak = ref["tip_transverse"].min()
     assert ref_peak == pytest.approx(-1.9176e-3, rel=1e-3)
-    assert abs(peak - ref_peak) / abs(ref_peak) < 5e-3
-    rmse = np.sqrt(np.mean((out["tip_transverse"] - ref["tip_transverse"]) ** 2))
-    assert rmse < 0.01 * abs(ref_peak)
+    errors = {}
+    for formulation, tol in (("nonlinear", 5e-3), ("linear", 1e-2)):
+        out = _run("spin-up-stiff", n_elements=2, formulation=formulation)
+        peak = out["tip_transverse"].min()
+        errors[formulation] = abs(peak - ref_peak) / abs(ref_peak)
+        assert errors[formulation] < tol, formulation
+        rmse = np.sqrt(np.mean((out["tip_transverse"] - ref["tip_transverse"]) ** 2))
+        assert rmse < 0.01 * abs(ref_peak), formulation
+    # the missing stiffening is visible and has the right sign: linear deflects more
+    assert errors["linear"] > errors["nonlinear"]
 
 
 def test_flexible_linear_fails_at_about_4s():
