@@ -9,3 +9,14 @@ import jflex  # noqa: E402,F401  (enables float64)
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_code():
+    """Drop each module's compiled executables when it is done: a long test process keeps
+    hundreds of XLA programs otherwise (CI saw XLA's compiler crash late in such a run)."""
+    yield
+    jax.clear_caches()
