@@ -2,6 +2,9 @@
 
 Importing jflex switches JAX to float64 (``jax_enable_x64``): the stiff beam models need it.
 Set the environment variable ``JFLEX_FLOAT32=1`` before import to leave JAX's default.
+It also turns on JAX's persistent compilation cache (``~/.cache/jflex/jax``; set
+``JFLEX_NO_CACHE=1`` to leave it off, ``JFLEX_CACHE_DIR`` to move it; see
+:func:`enable_compilation_cache`).
 """
 
 import os as _os
@@ -11,10 +14,16 @@ import jax as _jax
 if _os.environ.get("JFLEX_FLOAT32", "0") != "1":
     _jax.config.update("jax_enable_x64", True)
 
+from . import _cache  # noqa: E402
+
+_cache._enable_at_import()
+
 from . import examples as examples  # noqa: E402
 from . import fem as fem  # noqa: E402
 from . import mbs as mbs  # noqa: E402
 from . import solvers as solvers  # noqa: E402
+from ._cache import disable_compilation_cache as disable_compilation_cache  # noqa: E402
+from ._cache import enable_compilation_cache as enable_compilation_cache  # noqa: E402
 from ._results import RESULTS as RESULTS  # noqa: E402
 from ._results import SimulationError as SimulationError  # noqa: E402
 from .fem import Beam as Beam  # noqa: E402

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from ._cache import no_runtime_checks_in_trace
 from ._results import RESULTS, SimulationError
 from .mbs import assemble, constraints
 from .mbs.body import FlexibleBody
@@ -125,7 +126,8 @@ def _integrate(
     def segment(carry, k):
         y_in, result, t_end, ys_out, stats = carry
         ta, tb = bounds[k], bounds[k + 1]
-        y = jnp.where(k > 0, _momentum_jump(model, y_in, ta), y_in)
+        # no rate jump (one segment): don't compile the momentum jump
+        y = jnp.where(k > 0, _momentum_jump(model, y_in, ta), y_in) if n_seg > 1 else y_in
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(_vector_field),
             solver.diffrax_solver(),
@@ -172,7 +174,8 @@ def _integrate(
         jnp.full((n_ts, 2 * n), jnp.inf),
         stats,
     )
-    (y_end, result, t_end, ys, stats), _ = jax.lax.scan(segment, carry, jnp.arange(n_seg))
+    with no_runtime_checks_in_trace():  # diffrax's host callbacks would bar the disk cache
+        (y_end, result, t_end, ys, stats), _ = jax.lax.scan(segment, carry, jnp.arange(n_seg))
     return ys, y_end, result, t_end, stats
 
 

@@ -1,6 +1,10 @@
 import os
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# the persistent compilation cache of the suite (not the user's ~/.cache/jflex): a second
+# run, or a CI run that restores this directory, skips XLA compilation of unchanged programs
+os.environ.setdefault("JFLEX_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jflex-cache"))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 import jax  # noqa: E402

@@ -82,3 +82,17 @@ def _points_loop(beam: Beam, qn):
         if beam.formulation == "nonlinear":
             us_before = us_before + beam._partial_shortening(d, le, 1.0)
     return jnp.concatenate(out)
+
+
+def terms_by_points(beam: Beam, A, omega, q, qd):
+    """Reference implementation of a beam's body terms (the code path before
+    :mod:`jflex.fem.structured`): the sums over mass points with the dense point Jacobian
+    ``N = jacfwd(points)`` (P, 3, nf) and the point accelerations by nested jvps."""
+    from jflex.fem import ffr
+
+    u, udot = jax.jvp(beam.points, (q,), (qd,))
+    uddot0 = jax.jvp(lambda x: jax.jvp(beam.points, (x,), (qd,))[1], (q,), (qd,))[1]
+    N = jax.jacfwd(beam.points)(q)
+    w = beam.point_masses()
+    inert = ffr.inertia_from_points(u, N, w)
+    return inert, ffr.quadratic_velocity_from_points(A, omega, u, N, udot, uddot0, w)

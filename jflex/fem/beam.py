@@ -23,7 +23,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .._math import rot_123
-from . import ffr
+from . import ffr, structured
 from .quadrature import gauss_legendre
 from .reference import kept_dofs
 from .section import BeamSection, check_positive
@@ -284,10 +284,11 @@ class Beam(eqx.Module):
 
     # ------------------------------------------------------------------ body terms
     def inertia(self, q_f: Float[Array, " nf"]) -> ffr.BodyInertia:
-        """Mass integrals (mass, first moment, inertia tensor, N-integrals, M_ff) at q_f."""
-        u = self.points(q_f)
-        N = jax.jacfwd(self.points)(q_f)
-        return ffr.inertia_from_points(u, N, self.point_masses())
+        """Mass integrals (mass, first moment, inertia tensor, N-integrals, M_ff) at q_f.
+
+        Summed element by element (:mod:`jflex.fem.structured`): the same sums over the mass
+        points as :func:`jflex.fem.ffr.inertia_from_points`, without the dense Jacobian."""
+        return structured.inertia(self, q_f)
 
     def mass_matrix(self, A: Float[Array, "3 3"], q_f: Float[Array, " nf"]) -> Float[Array, "n n"]:
         """Body mass matrix (6 + nf, 6 + nf) in ``[R_dot, omega, q_f_dot]`` (paper 2.23)."""
@@ -295,10 +296,12 @@ class Beam(eqx.Module):
 
     def quadratic_velocity(self, A, omega, q_f, q_f_dot) -> Float[Array, " n"]:
         """Quadratic velocity vector Q_v (6 + nf,) (paper 2.26)."""
-        u, udot = jax.jvp(self.points, (q_f,), (q_f_dot,))
-        uddot0 = jax.jvp(lambda q: jax.jvp(self.points, (q,), (q_f_dot,))[1], (q_f,), (q_f_dot,))[1]
-        N = jax.jacfwd(self.points)(q_f)
-        return ffr.quadratic_velocity_from_points(A, omega, u, N, udot, uddot0, self.point_masses())
+        return structured.quadratic_velocity(A, self.terms(omega, q_f, q_f_dot)[1])
+
+    def terms(self, omega, q_f, q_f_dot) -> tuple[ffr.BodyInertia, Float[Array, " n"]]:
+        """Mass integrals and the body-frame sums of Q_v in one pass
+        (:func:`jflex.fem.structured.terms`)."""
+        return structured.terms(self, q_f, q_f_dot, jnp.asarray(omega, dtype=float))
 
     def gravity_force(self, A, g, q_f) -> Float[Array, " n"]:
         """Generalized gravity Q_g (6 + nf,) for the global gravity vector g (paper 2.28)."""

@@ -12,12 +12,11 @@ import abc
 from collections.abc import Mapping
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ..fem import ffr
+from ..fem import ffr, structured
 from ..fem.beam import Beam
 from .marker import Frame
 
@@ -189,12 +188,8 @@ class FlexibleBody(AbstractBody):
 
     def terms(self, A, omega, q_f, q_f_dot, gravity):
         b = self.beam
-        u, udot = jax.jvp(b.points, (q_f,), (q_f_dot,))
-        uddot0 = jax.jvp(lambda q: jax.jvp(b.points, (q,), (q_f_dot,))[1], (q_f,), (q_f_dot,))[1]
-        N = jax.jacfwd(b.points)(q_f)
-        w = b.point_masses()
-        inert = ffr.inertia_from_points(u, N, w)
-        qv = ffr.quadratic_velocity_from_points(A, omega, u, N, udot, uddot0, w)
+        inert, qv_body = b.terms(omega, q_f, q_f_dot)  # element-level sums
+        qv = structured.quadratic_velocity(A, qv_body)
         K = b.stiffness()
         elastic = -K @ q_f - (
             b.damping_mass * (inert.M_ff @ q_f_dot) + b.damping_stiffness * (K @ q_f_dot)

@@ -199,9 +199,11 @@ class CountingSpinUp(eqx.Module):
         return mbs.SpinUp(self.omega_s, self.T_s)(t)
 
 
-def _driven_arm(omega_s, T_s, arm_mass, g):
+def _driven_arm(omega_s, T_s, arm_mass, g, arm_markers=None):
     hub = mbs.RigidBody("hub", 1.0, inertia=(0.1, 0.1, 0.2), markers={"rim": (0.3, 0.0, 0.0)})
-    arm = mbs.RigidBody("arm", arm_mass, inertia=(0.01, 0.02, 0.03), com=(0.5, 0.0, 0.0))
+    arm = mbs.RigidBody(
+        "arm", arm_mass, inertia=(0.01, 0.02, 0.03), com=(0.5, 0.0, 0.0), markers=arm_markers
+    )
     drv = CountingSpinUp(jnp.asarray(omega_s, dtype=float), jnp.asarray(T_s, dtype=float))
     joints = [
         mbs.Revolute("drive", "ground", "hub", driver=drv),
@@ -222,8 +224,10 @@ def test_parameter_values_do_not_recompile():
         sol = jflex.simulate(model, t1, y0=y0, ts=np.linspace(0.0, t1, N_PEND), **kw)
         assert sol.ok
     assert TRACES["count"] == first
-    # control: a new structure (another number of save times) does retrace
-    jflex.simulate(_driven_arm(2.0, 1.0, 0.5, 9.81), 1.0, n_save=N_PEND + 2, **kw)
+    # control: a new model structure (one more marker) does retrace (the vector field is
+    # compiled per model structure, so other save times alone reuse its trace)
+    other = _driven_arm(2.0, 1.0, 0.5, 9.81, arm_markers={"end": (1.0, 0.0, 0.0)})
+    jflex.simulate(other, 1.0, ts=PEND_TS, **kw)
     assert TRACES["count"] > first
 
 

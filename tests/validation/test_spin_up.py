@@ -39,6 +39,59 @@ def test_flexible_nonlinear_matches_reference(flexible_runs, reference):
     assert out["tip_axial"].min() == pytest.approx(ref["tip_axial"].min(), rel=0.02)
 
 
+# tip_transverse [m] at t = 2, 5, 6.76, 10, 15, 20 s computed by the code before the beam's
+# body terms were summed element by element (jflex.fem.structured; before: sums over the
+# mass points with the dense point Jacobian). Same physics, same integrator settings.
+BEFORE_STRUCTURED = {
+    1: [
+        -0.1022632238487101,
+        -0.4688010969830477,
+        -0.5725318229626722,
+        -0.3513473508654055,
+        -0.001399208195380639,
+        0.001714979627395219,
+    ],
+    2: [
+        -0.10236840817364931,
+        -0.46932986795961434,
+        -0.5756348324335189,
+        -0.36204091987562137,
+        0.0012092985434438452,
+        0.0011959565816065634,
+    ],
+    5: [
+        -0.102380304146748,
+        -0.46935476459211634,
+        -0.5758794877190412,
+        -0.3637461057020235,
+        0.0016680889502600068,
+        0.00047106597647180695,
+    ],
+    10: [
+        -0.1023806287081019,
+        -0.4693553921883555,
+        -0.5758859130234321,
+        -0.3637992398345949,
+        0.0016830223921940962,
+        0.0004449672247193437,
+    ],
+}
+
+
+def test_trajectories_unchanged_by_structured_body_terms(flexible_runs):
+    """The body terms agree with the old ones to 1e-14 (tests/fem/test_beam_structured.py).
+    The adaptive step-size controller amplifies round-off: the step sizes follow error
+    estimates that are small differences, and with 1 element one step decision flipped (352
+    steps instead of 356). Measured at these times: at most 3.7e-8 m (1 element), 8.5e-10 m
+    (10 elements), 3e-11 m (2 and 5); over the whole history at most 1.8e-7 m, below the
+    step tolerance (rtol 1e-6 of ~0.57 m). 1e-7 m bounds it."""
+    idx = [200, 500, 676, 1000, 1500, 2000]
+    for n, before in BEFORE_STRUCTURED.items():
+        np.testing.assert_allclose(
+            flexible_runs[n]["tip_transverse"][idx], before, rtol=0, atol=1e-7, err_msg=str(n)
+        )
+
+
 def test_flexible_converges_with_elements(flexible_runs, reference):
     ref = reference("spinup_flexible.csv")
     peaks = {n: out["tip_transverse"].min() for n, out in flexible_runs.items()}

@@ -1,0 +1,333 @@
+"""jflex against Exudyn on the paper's flexible spin-up beam, in one process (issue 6).
+
+    python benchmarks/compare_exudyn.py [--repeats 3] [--batch 256] [--elements 2]
+                                        [--modeling 1 10 50] [--json out.json]
+
+Prints absolute figures, accuracy against ``spinup_flexible.csv`` (max |error| of the tip
+transverse deflection over 0-20 s) and the ratios of the issue's targets:
+
+- modeling time (build + trace + compile of ``simulate``) for --modeling element counts,
+  in this process (no persistent cache: JFLEX_NO_CACHE=1 is set here) and in a second
+  process loading the compiled program from a fresh persistent cache;
+- one run after compilation (median of --repeats) against Exudyn's ``SolveDynamic`` (ANCF
+  cable, 8 elements, 4000 generalized-alpha steps);
+- a --batch ``jax.vmap`` over the final hub rate: time per variant against Exudyn's run;
+- ``jax.grad`` of a trajectory loss (mean squared tip error against the reference) with
+  respect to 4 parameters (E, rho, I, omega_s) against one forward run of the same loss;
+- the spatial manipulator's whole job (build, static equilibrium, compile, run 3 s) with 2
+  elements, in fresh processes, against the paper's MapleSim (< 10 s) and ADAMS (2.6 min).
+
+Wall times are medians, cpu the process CPU time (all threads) of the same calls: on a
+shared machine the wall time includes waiting for a core, cpu does not.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["JFLEX_NO_CACHE"] = "1"  # this process measures compilation itself
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import equinox as eqx  # noqa: E402
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import jflex  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+T1 = 20.0
+
+
+def reference():
+    d = np.genfromtxt(
+        jflex.examples.reference_dir() / "spinup_flexible.csv", delimiter=",", names=True
+    )
+    return np.asarray(d["t"]), np.asarray(d["tip_transverse"])
+
+
+def timed(fn, *args):
+    w, c = time.perf_counter(), time.process_time()
+    out = fn(*args)
+    jax.block_until_ready(jax.tree.leaves(out))
+    return out, time.perf_counter() - w, time.process_time() - c
+
+
+def median_times(fn, *args, repeats=3):
+    ws, cs = [], []
+    for _ in range(repeats):
+        _, w, c = timed(fn, *args)
+        ws.append(w)
+        cs.append(c)
+    return statistics.median(ws), statistics.median(cs)
+
+
+# ------------------------------------------------------------------ jflex spin-up
+def with_params(model, prm):
+    """The spin-up model with E, rho, I (= Iy = Iz, J = 2 I) and omega_s replaced by `prm`
+    (arrays: traced under jit/vmap/grad; the structure is unchanged, nothing recompiles)."""
+    sec = lambda m: m.bodies[1].beam.sections[0]
+    I = prm["second_moment"]
+    model = eqx.tree_at(
+        lambda m: (sec(m).E, sec(m).rho, sec(m).Iy, sec(m).Iz, sec(m).J),
+        model,
+        (prm["youngs_modulus"], prm["density"], I, I, 2.0 * I),
+    )
+    return eqx.tree_at(lambda m: m.joints[0].driver.omega_s, model, prm["omega_s"])
+
+
+def tip_history(model, params, ts):
+    """Tip transverse deflection [m] at `ts` of the spin-up `model` with `params`."""
+    sol = jflex.simulate(with_params(model, params), T1, ts=ts, throw=False)
+    return sol.tip_deflection("beam")[:, 1]
+
+
+def modeling_time(n, t1=0.1):
+    """Build + trace + compile of simulate for n elements (a short run: the time is all
+    compile), measured as the first call minus the median of three more."""
+    run = lambda: jflex.simulate(jflex.examples.spin_up_beam(n_elements=n), t1, n_save=11).q
+    _, first, _ = timed(run)
+    again = median_times(run, repeats=3)[0]
+    return first - again
+
+
+_SECOND_PROCESS = """
+import os, sys, time
+t = time.perf_counter()
+import jflex
+import jax.monitoring as mon
+hits = []
+mon.register_event_listener(lambda name, **kw: hits.append(name) if name.endswith("cache_hits") else None)
+m = jflex.examples.spin_up_beam(n_elements=int(sys.argv[1]))
+jflex.simulate(m, 0.1, n_save=11).q.block_until_ready()
+print(time.perf_counter() - t, len(hits))
+"""
+
+
+def second_process_modeling(n, cache_dir):
+    """Wall time [s] of a whole process (import, build, simulate 0.1 s) with the persistent
+    cache in `cache_dir`: run once to fill it, then measured; returns (cold, warm, hits)."""
+    env = {k: v for k, v in os.environ.items() if k != "JFLEX_NO_CACHE"}
+    env.update(JFLEX_CACHE_DIR=str(cache_dir), PYTHONPATH=str(ROOT))
+    out = []
+    for _ in range(2):
+        r = subprocess.run(
+            [sys.executable, "-c", _SECOND_PROCESS, str(n)],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        wall, hits = r.stdout.split()
+        out.append((float(wall), int(hits)))
+    return out[0][0], out[1][0], out[1][1]
+
+
+# ------------------------------------------------------------------ manipulator
+_MANIPULATOR_JOB = """
+import time
+t = time.perf_counter()
+import numpy as np
+import jflex
+ex = jflex.examples.get_example("spatial-manipulator")
+m = ex.build(n_elements=2)
+y0 = ex.initial_state(m)
+sol = jflex.simulate(m, 3.0, ts=np.linspace(0, 3, 3001), y0=y0)
+out = ex.outputs(sol)
+d = np.asarray(out["tip_magnitude"])
+print(time.perf_counter() - t, float(d.max()))
+"""
+
+
+def manipulator_job(cache_dir):
+    """Whole job in fresh processes: no cache, then twice with a persistent cache (the
+    second loads the programs from disk). Returns wall times and the peak |d|."""
+    base = {k: v for k, v in os.environ.items() if not k.startswith("JFLEX_")}
+    base["PYTHONPATH"] = str(ROOT)
+    res = {}
+    for label, extra in (
+        ("no_cache", {"JFLEX_NO_CACHE": "1"}),
+        ("cache_cold", {"JFLEX_CACHE_DIR": str(cache_dir)}),
+        ("cache_warm", {"JFLEX_CACHE_DIR": str(cache_dir)}),
+    ):
+        r = subprocess.run(
+            [sys.executable, "-c", _MANIPULATOR_JOB],
+            env={**base, **extra},
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        wall, peak = r.stdout.split()[-2:]
+        res[label] = float(wall)
+        res["peak"] = float(peak)
+    return res
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--elements", type=int, default=2, help="jflex elements for the runs")
+    p.add_argument("--batch", type=int, default=256)
+    p.add_argument("--modeling", type=int, nargs="*", default=[1, 10, 50])
+    p.add_argument("--exudyn-steps", type=int, default=4000)
+    p.add_argument(
+        "--skip",
+        nargs="*",
+        default=[],
+        help="parts to skip: modeling exudyn run batch grad manipulator",
+    )
+    p.add_argument("--json", type=Path)
+    a = p.parse_args(argv)
+    R = {"elements": a.elements, "batch_size": a.batch, "repeats": a.repeats}
+    R["argv"] = list(sys.argv[1:] if argv is None else argv)
+
+    def save():  # after each part, so that an interrupted run keeps what it measured
+        if a.json:
+            a.json.write_text(json.dumps(R, indent=1))
+
+    t_ref, v_ref = reference()
+    ts = jnp.asarray(t_ref)
+    peak_ref = float(v_ref.min())
+    print(f"jax {jax.__version__}, jflex {jflex.__version__}, {os.cpu_count()} cores, float64")
+
+    if "modeling" not in a.skip:
+        print("\nModeling time of the spin-up beam (build + trace + compile of simulate)")
+        R["modeling"] = {}
+        with tempfile.TemporaryDirectory() as d:
+            for n in a.modeling:
+                m = modeling_time(n)
+                cold, warm, hits = second_process_modeling(n, Path(d) / f"n{n}")
+                R["modeling"][n] = dict(
+                    in_process=m, process_cold=cold, process_warm=warm, hits=hits
+                )
+                print(
+                    f"  {n:>3} elements: {m:6.2f} s in process; whole 2nd process (import + "
+                    f"build + run) {cold:6.2f} s without, {warm:6.2f} s with the disk cache "
+                    f"({hits} hits)"
+                )
+
+    save()
+    # one run
+    n = a.elements
+    model = jflex.examples.spin_up_beam(n_elements=n)
+    defaults = dict(youngs_modulus=7e10, density=3000.0, second_moment=2e-7, omega_s=6.0)
+    params = {k: jnp.asarray(v) for k, v in defaults.items()}
+    f = jax.jit(lambda prm: tip_history(model, prm, ts))
+    if "run" not in a.skip:
+        v, first, _ = timed(f, params)
+        run_w, run_c = median_times(f, params, repeats=a.repeats)
+        err = float(np.max(np.abs(np.asarray(v) - v_ref)))
+        R["jflex_run"] = dict(
+            wall=run_w, cpu=run_c, first_call=first, max_err=err, peak=float(np.min(v))
+        )
+        print(
+            f"\njflex spin-up, {n} elements, Kvaerno5 rtol 1e-6: run {run_w:.3f} s "
+            f"(cpu {run_c:.3f} s), first call {first:.1f} s; peak {float(np.min(v)):.5f} m "
+            f"(reference {peak_ref:.5f}), max |error| {err:.2e} m"
+        )
+    if "exudyn" not in a.skip:
+        from exudyn_models import spin_up
+
+        ws, cs = [], []
+        for _ in range(max(1, a.repeats)):
+            c = time.process_time()
+            t, vx, _, _, w = spin_up(n_steps=a.exudyn_steps)
+            ws.append(w)
+            cs.append(time.process_time() - c)
+        ex_err = float(np.max(np.abs(np.interp(t_ref, t, vx) - v_ref)))
+        R["exudyn_run"] = dict(
+            wall=statistics.median(ws),
+            cpu=statistics.median(cs),
+            max_err=ex_err,
+            peak=float(vx.min()),
+            steps=a.exudyn_steps,
+        )
+        print(
+            f"Exudyn ANCF cable 8 elements, {a.exudyn_steps} generalized-alpha steps: "
+            f"solve {statistics.median(ws):.3f} s (cpu {statistics.median(cs):.3f} s); "
+            f"max |error| {ex_err:.2e} m"
+        )
+        if "jflex_run" in R:
+            r = R["jflex_run"]["wall"] / R["exudyn_run"]["wall"]
+            rc = R["jflex_run"]["cpu"] / R["exudyn_run"]["cpu"]
+            print(f"  ratio jflex run / Exudyn solve: {r:.3f} wall, {rc:.3f} cpu (target <= 0.5)")
+
+    save()
+    if "batch" not in a.skip:
+        omegas = jnp.linspace(5.0, 7.0, a.batch)
+        fb = jax.jit(jax.vmap(lambda w: tip_history(model, {**params, "omega_s": w}, ts)))
+        vb, first_b, _ = timed(fb, omegas)
+        bw, bc = median_times(fb, omegas, repeats=max(1, a.repeats - 1))
+        ok = bool(np.all(np.isfinite(np.asarray(vb))))
+        R["batch"] = dict(
+            wall=bw, cpu=bc, per_variant=bw / a.batch, first_call=first_b, all_finite=ok
+        )
+        print(
+            f"\nvmap batch of {a.batch} hub rates: {bw:.2f} s (cpu {bc:.2f} s), "
+            f"{1e3 * bw / a.batch:.1f} ms per variant; all finite: {ok}"
+        )
+        if "exudyn_run" in R:
+            print(
+                f"  ratio per variant / Exudyn solve: "
+                f"{bw / a.batch / R['exudyn_run']['wall']:.4f} (target <= 0.05)"
+            )
+
+    save()
+    if "grad" not in a.skip:
+        vref = jnp.asarray(v_ref)
+        loss = lambda prm: jnp.mean((tip_history(model, prm, ts) - vref) ** 2)
+        scale = {k: jnp.asarray(v) for k, v in defaults.items()}
+        # gradients w.r.t. relative changes, so that the four entries are comparable
+        rel = lambda z: loss({k: scale[k] * (1.0 + z[i]) for i, k in enumerate(scale)})
+        fl, fg = jax.jit(rel), jax.jit(jax.grad(rel))
+        z = jnp.zeros(4)
+        timed(fl, z)
+        g, gfirst, _ = timed(fg, z)
+        lw, lc = median_times(fl, z, repeats=a.repeats)
+        gw, gc = median_times(fg, z, repeats=a.repeats)
+        R["grad"] = dict(
+            loss_wall=lw,
+            grad_wall=gw,
+            loss_cpu=lc,
+            grad_cpu=gc,
+            ratio=gw / lw,
+            grad=[float(x) for x in g],
+            first_call=gfirst,
+        )
+        print(
+            f"\njax.grad of the trajectory loss w.r.t. (E, rho, I, omega_s): {gw:.3f} s "
+            f"(cpu {gc:.3f}) vs forward {lw:.3f} s (cpu {lc:.3f}): ratio {gw / lw:.2f} "
+            f"(target <= 5); dloss/dlog p = {np.asarray(g)}"
+        )
+
+    save()
+    if "manipulator" not in a.skip:
+        with tempfile.TemporaryDirectory() as d:
+            mres = manipulator_job(Path(d))
+        R["manipulator"] = mres
+        print(
+            f"\nSpatial manipulator, 2 elements, whole job (fresh process: import, build, "
+            f"static equilibrium, compile, run 3 s): {mres['no_cache']:.1f} s without the "
+            f"cache, {mres['cache_warm']:.1f} s with a warm cache; peak |d| "
+            f"{mres['peak']:.4f} m (reference 0.6983). Paper: MapleSim < 10 s, ADAMS 156 s"
+        )
+
+    save()
+    return R
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(HERE))
+    main()

@@ -1,0 +1,178 @@
+"""A beam's body terms from element-level sums, without the dense point Jacobian.
+
+The point Jacobian ``N_p = du_p/dq_f`` (3, nf) of a mass point p in element e has only two
+parts (see :mod:`jflex.fem.beam`):
+
+    N_p = Nloc_p E_e + e_x C_e^T,      C_e = sum_{e' < e} E_e'^T sigma_e'
+
+where ``E_e`` picks the element's 12 nodal coordinates out of q_f, ``Nloc_p`` (3, 12) is the
+derivative of u_p by its own element's coordinates (linear part and the foreshortening
+inside the element), ``sigma_e' = d(shortening of element e')/d d_e'`` (12,), and C_e (nf,)
+is the gradient of the foreshortening accumulated before element e (zero for the linear
+formulation). Then every sum over points factors into per-element sums and the prefix
+matrix C (ne, nf): e.g. ``M_ff = sum_e E_e^T D_e E_e + B^T C + C^T B + C^T diag(W) C`` with
+``D_e = sum_p w_p Nloc_p^T Nloc_p``, ``B_e = E_e^T sum_p w_p Nloc_p[x]``, ``W_e = sum_p w_p``.
+This is the same sum as :func:`jflex.fem.ffr.inertia_from_points` on the dense (P, 3, nf)
+Jacobian, reordered (equal to round-off, tested), at O(ne nf^2) instead of O(P nf^2) work
+with a program whose size does not depend on nf.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .ffr import BodyInertia
+from .quadrature import gauss_legendre
+from .shape import N_ELEM_DOF, N_NODE_DOF
+
+if TYPE_CHECKING:
+    from .beam import Beam
+
+_EX = np.array([1.0, 0.0, 0.0])
+
+
+def _element_index(beam: Beam) -> np.ndarray:
+    """(ne, 12) positions of each element's coordinates in the full nodal vector."""
+    return N_NODE_DOF * np.arange(beam.n_elements)[:, None] + np.arange(N_ELEM_DOF)[None, :]
+
+
+def _scatter(beam: Beam, v):
+    """Sum element vectors (..., ne, 12) into the elastic coordinates: (..., nf)."""
+    idx = _element_index(beam)
+    lead = v.shape[:-2]
+    full = jnp.zeros(lead + (N_NODE_DOF * beam.n_nodes,), dtype=v.dtype)
+    full = full.at[..., idx].add(v)
+    return full[..., beam.kept]
+
+
+def _rows(beam: Beam, v):
+    """Element vectors (ne, 12) as rows of an (ne, nf) matrix (row e = E_e^T v_e)."""
+    idx = _element_index(beam)
+    ne = beam.n_elements
+    full = jnp.zeros((ne, N_NODE_DOF * beam.n_nodes), dtype=v.dtype)
+    full = full.at[np.arange(ne)[:, None], idx].set(v)
+    return full[:, beam.kept]
+
+
+def _scatter_blocks(beam: Beam, D):
+    """Sum element matrices (ne, 12, 12) into an (nf, nf) matrix."""
+    idx = _element_index(beam)
+    n = N_NODE_DOF * beam.n_nodes
+    full = jnp.zeros((n, n), dtype=D.dtype).at[idx[:, :, None], idx[:, None, :]].add(D)
+    k = beam.kept
+    return full[np.ix_(k, k)]
+
+
+def _point_data(beam: Beam, q_f, q_f_dot):
+    """Per element and mass point: u, Nloc, the local parts of udot and uddot0, weights.
+
+    Shapes (ne, Pe, ...), Pe = Gauss points x section points; plus per element the
+    accumulated foreshortening terms (us0, its rate and its second-order rate) and sigma.
+    """
+    xg, _ = gauss_legendre(beam.quadrature_order)
+    xg = jnp.asarray(xg)
+    d = beam.element_dofs(q_f)
+    dd = beam.element_dofs(q_f_dot)
+    l, x0 = beam.element_lengths(), beam.element_starts()
+    secs = beam.element_sections()
+    ne = beam.n_elements
+    nonlinear = beam.formulation == "nonlinear"
+
+    if nonlinear:
+        sh = lambda de, le: beam._partial_shortening(de, le, 1.0)
+        sigma = jax.vmap(jax.grad(sh))(d, l)  # (ne, 12)
+        sh2 = jax.vmap(
+            lambda de, dde, le: jax.jvp(
+                lambda x: jax.jvp(lambda y: sh(y, le), (x,), (dde,))[1], (de,), (dde,)
+            )[1]
+        )(d, dd, l)
+        per_elem = jax.vmap(sh)(d, l)
+        excl = lambda a: jnp.cumsum(a, axis=0) - a
+        us0 = excl(per_elem)
+        usd0 = excl(jnp.sum(sigma * dd, axis=1))
+        usdd0 = excl(sh2)
+    else:
+        sigma = jnp.zeros((ne, N_ELEM_DOF))
+        us0 = usd0 = usdd0 = jnp.zeros(ne)
+
+    def per_element(de, dde, le, xe, ue, sec):
+        yz, frac = beam._section_points(sec)
+
+        def per_point(xi, p):
+            f = lambda x: beam._point_position(x, le, xe, ue, xi, p[0], p[1])
+            g = lambda x: jax.jvp(f, (x,), (dde,))[1]
+            u, ud = jax.jvp(f, (de,), (dde,))
+            udd = jax.jvp(g, (de,), (dde,))[1]
+            return u, jax.jacfwd(f)(de), ud, udd
+
+        out = jax.vmap(lambda xi: jax.vmap(lambda p: per_point(xi, p))(yz))(xg)
+        return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), out)
+
+    u, Nloc, ud, udd = jax.vmap(per_element)(d, dd, l, x0, us0, secs)
+    w = beam.point_masses().reshape(ne, -1)
+    ud = ud + usd0[:, None, None] * _EX[None, None, :]
+    udd = udd + usdd0[:, None, None] * _EX[None, None, :]
+    return u, Nloc, ud, udd, w, sigma
+
+
+def _prefix(beam: Beam, sigma):
+    """C (ne, nf): row e = gradient of the foreshortening accumulated before element e."""
+    S = _rows(beam, sigma)
+    return jnp.cumsum(S, axis=0) - S
+
+
+def inertia(beam: Beam, q_f: Float[Array, " nf"]) -> BodyInertia:
+    """:meth:`jflex.fem.Beam.inertia` by element-level sums (module docstring)."""
+    return terms(beam, q_f, jnp.zeros_like(q_f), jnp.zeros(3))[0]
+
+
+def terms(
+    beam: Beam, q_f: Float[Array, " nf"], q_f_dot: Float[Array, " nf"], omega: Float[Array, "3"]
+) -> tuple[BodyInertia, Float[Array, " n"]]:
+    """Mass integrals and the body-frame quadratic velocity vector at (q_f, q_f_dot, omega).
+
+    Returns ``(inertia, Q_v_body)`` where ``Q_v_body = [sum w b (3), sum w u x b (3),
+    sum w N^T b (nf)]`` with ``b = omega x (omega x u) + 2 omega x udot + uddot0``; see
+    :func:`quadratic_velocity`.
+    """
+    u, Nloc, ud, udd, w, sigma = _point_data(beam, q_f, q_f_dot)
+    nonlinear = beam.formulation == "nonlinear"
+    mass = jnp.sum(w)
+    S = jnp.einsum("ep,epi->i", w, u)
+    uu = jnp.einsum("ep,epi,epj->ij", w, u, u)
+    J = jnp.trace(uu) * jnp.eye(3) - uu
+    # skew(u) Nloc column-wise
+    uxN = jnp.cross(u[..., :, None], Nloc, axisa=2, axisb=2, axisc=2)
+    Nbar = _scatter(beam, jnp.einsum("ep,epia->iea", w, Nloc))
+    M_tf = _scatter(beam, jnp.einsum("ep,epia->iea", w, uxN))
+    M_ff = _scatter_blocks(beam, jnp.einsum("ep,epia,epib->eab", w, Nloc, Nloc))
+
+    om = jnp.broadcast_to(omega, u.shape)
+    b = jnp.cross(om, jnp.cross(om, u)) + 2.0 * jnp.cross(om, ud) + udd
+    Qr = jnp.einsum("ep,epi->i", w, b)
+    Qt = jnp.einsum("ep,epi->i", w, jnp.cross(u, b))
+    Qf = _scatter(beam, jnp.einsum("ep,epia,epi->ea", w, Nloc, b))
+
+    if nonlinear:
+        C = _prefix(beam, sigma)  # (ne, nf)
+        W = jnp.sum(w, axis=1)  # element masses
+        Nbar = Nbar + jnp.outer(_EX, W @ C)
+        A = jnp.einsum("ep,epi->ei", w, jnp.cross(u, jnp.broadcast_to(_EX, u.shape)))
+        M_tf = M_tf + A.T @ C
+        B = _rows(beam, jnp.einsum("ep,epa->ea", w, Nloc[:, :, 0, :]))
+        cross = B.T @ C
+        M_ff = M_ff + cross + cross.T + C.T @ (W[:, None] * C)
+        Qf = Qf + C.T @ jnp.einsum("ep,ep->e", w, b[..., 0])
+    inert = BodyInertia(mass, S, J, Nbar, M_tf, 0.5 * (M_ff + M_ff.T))
+    return inert, jnp.concatenate([Qr, Qt, Qf])
+
+
+def quadratic_velocity(A: Float[Array, "3 3"], qv_body: Float[Array, " n"]) -> Float[Array, " n"]:
+    """Q_v (paper 2.26) from :func:`terms`' body-frame sums: ``-[A sum w b, sum w u x b,
+    sum w N^T b]``."""
+    return -jnp.concatenate([A @ qv_body[:3], qv_body[3:]])

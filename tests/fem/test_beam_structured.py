@@ -1,0 +1,64 @@
+"""The element-level body terms (jflex.fem.structured, used by Beam.inertia, Beam.terms and
+FlexibleBody.terms) equal the sums over mass points with the dense point Jacobian (the code
+path they replaced, kept in tests/helpers.py) to round-off, for both formulations, both
+reference conditions, with and without rotary inertia, on unequal elements of two sections
+at a large random state (so the accumulated foreshortening is far from negligible)."""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from helpers import fat_section, rel_err, terms_by_points
+
+from jflex._math import rotvec
+from jflex.fem import Beam, BeamSection
+from jflex.fem.structured import quadratic_velocity
+
+FIELDS = ("mass", "first_moment", "inertia", "Nbar", "M_tf", "M_ff")
+
+
+def _beam(formulation, reference, rotary_inertia):
+    thin = BeamSection(E=1.5, G=0.7, rho=2.0, A=0.3, Iy=0.01, Iz=0.02, J=0.025)
+    return Beam(
+        1.3,
+        [fat_section(), thin],
+        4,
+        section_of_element=[0, 1, 1, 0],
+        element_fractions=[0.3, 0.2, 0.25, 0.25],
+        formulation=formulation,
+        reference=reference,
+        rotary_inertia=rotary_inertia,
+    )
+
+
+@eqx.filter_jit
+def _both(beam, A, omega, q, qd):
+    inert, qv_body = beam.terms(omega, q, qd)
+    new = inert, quadratic_velocity(A, qv_body), beam.quadratic_velocity(A, omega, q, qd)
+    return new, terms_by_points(beam, A, omega, q, qd)
+
+
+@pytest.mark.parametrize(
+    "formulation, reference, rotary_inertia",
+    [
+        ("nonlinear", "clamped-free", True),
+        ("nonlinear", "pinned-pinned", False),
+        ("linear", "clamped-free", True),
+    ],
+)
+def test_structured_terms_equal_point_sums(formulation, reference, rotary_inertia):
+    beam = _beam(formulation, reference, rotary_inertia)
+    rng = np.random.default_rng(7)
+    q = jnp.asarray(0.2 * rng.normal(size=beam.n_coords))
+    qd = jnp.asarray(rng.normal(size=beam.n_coords))
+    A, omega = rotvec(jnp.asarray(rng.normal(size=3))), jnp.asarray(rng.normal(size=3))
+    (inert, qv, qv_method), (inert_ref, qv_ref) = _both(beam, A, omega, q, qd)
+    # same sums in another order: O(1) entries agree to a few ulps
+    for f in FIELDS:
+        assert rel_err(getattr(inert, f), getattr(inert_ref, f)) < 1e-14, f
+    assert rel_err(qv, qv_ref) < 1e-14
+    assert rel_err(qv_method, qv_ref) < 1e-14
+    if formulation == "nonlinear":
+        # the foreshortening parts are exercised: they change M_ff by far more than round-off
+        lin = _both(_beam("linear", reference, rotary_inertia), A, omega, q, qd)[1][0]
+        assert rel_err(lin.M_ff, inert_ref.M_ff) > 1e-3
