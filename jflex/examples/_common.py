@@ -17,6 +17,8 @@ BEAM_DOCS = dict(
     n_elements=("", "number of beam elements"),
     formulation=("", "'nonlinear' (foreshortening) or 'linear'"),
     rotary_inertia=("", "Rayleigh (True) or Euler-Bernoulli (False) beam"),
+    damping_mass=("1/s", "Rayleigh damping a (force -(a M_ff + b K_f) q_f_dot)"),
+    damping_stiffness=("s", "Rayleigh damping b (force -(a M_ff + b K_f) q_f_dot)"),
 )
 
 
@@ -34,6 +36,8 @@ def make_beam(
     n_elements,
     formulation,
     rotary_inertia,
+    damping_mass=0.0,
+    damping_stiffness=0.0,
 ) -> Beam:
     """A clamped-free beam from the examples' keyword parameters (SI units)."""
     Iy = second_moment if second_moment_y is None else second_moment_y
@@ -41,4 +45,12 @@ def make_beam(
     section = BeamSection(
         E=youngs_modulus, G=shear_modulus, rho=density, A=area, Iy=Iy, Iz=Iz, J=torsion_constant
     )
-    return Beam(length, section, n_elements, formulation=formulation, rotary_inertia=rotary_inertia)
+    return Beam(
+        length,
+        section,
+        n_elements,
+        formulation=formulation,
+        rotary_inertia=rotary_inertia,
+        damping_mass=damping_mass,
+        damping_stiffness=damping_stiffness,
+    )

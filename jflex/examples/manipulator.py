@@ -45,6 +45,8 @@ def spatial_manipulator(
     n_elements=2,
     formulation="nonlinear",
     rotary_inertia=True,
+    damping_mass=0.0,
+    damping_stiffness=0.0,
 ) -> mbs.Model:
     """The spatial manipulator of paper Sec. 4.3 (defaults: the paper's values).
 
@@ -64,6 +66,8 @@ def spatial_manipulator(
         n_elements=n_elements,
         formulation=formulation,
         rotary_inertia=rotary_inertia,
+        damping_mass=damping_mass,
+        damping_stiffness=damping_stiffness,
     )
     theta = mbs.RateSteps((float(t_theta),), omega_theta, smoothing=float(smoothing))
     beta = mbs.RateSteps((float(t_beta),), omega_beta, smoothing=float(smoothing))

@@ -39,6 +39,8 @@ def spin_up_beam(
     n_elements=5,
     formulation="nonlinear",
     rotary_inertia=True,
+    damping_mass=0.0,
+    damping_stiffness=0.0,
 ) -> mbs.Model:
     """The spin-up beam of paper Sec. 4.1 (defaults: the flexible case).
 
@@ -58,6 +60,8 @@ def spin_up_beam(
         n_elements=n_elements,
         formulation=formulation,
         rotary_inertia=rotary_inertia,
+        damping_mass=damping_mass,
+        damping_stiffness=damping_stiffness,
     )
     bodies = [
         mbs.RigidBody("hub", mass=0.0, markers={"rim": mbs.Frame((hub_radius, 0.0, 0.0))}),
@@ -67,7 +71,11 @@ def spin_up_beam(
         mbs.Revolute("hub", "ground", "hub", axis=(0, 0, 1), driver=mbs.SpinUp(omega_s, T_s)),
         mbs.Fixed("clamp", "hub.rim", "beam"),
     ]
-    if float(tip_mass) > 0.0:
+    try:
+        with_tip = float(tip_mass) > 0.0
+    except TypeError:  # traced (a parameter under jit/grad/vmap): keep the body
+        with_tip = True
+    if with_tip:
         bodies.append(mbs.RigidBody("tip_mass", mass=tip_mass))
         joints.append(mbs.Fixed("tip", "beam.tip", "tip_mass"))
     return mbs.Model(bodies, joints, gravity=(0.0, 0.0, -jnp.asarray(gravity, dtype=float)))

@@ -163,8 +163,16 @@ class FlexibleBody(AbstractBody):
     def __init__(self, name: str, beam: Beam, markers: Mapping[str, float] | None = None):
         if not isinstance(beam, Beam):
             raise ValueError(f"flexible body {name!r}: beam must be a jflex.fem.Beam")
-        L = float(beam.length)
         fr = {"root": 0.0, "tip": 1.0}
+        if markers:
+            try:
+                L = float(beam.length)
+            except TypeError:  # a tracer (the length is a parameter under jit/grad/vmap)
+                raise ValueError(
+                    f"flexible body {name!r}: markers at x [m] need a concrete beam length, "
+                    "but it is traced here (a jit/grad/vmap parameter); place them outside "
+                    "the transformed function or keep the length fixed"
+                ) from None
         for k, x in (markers or {}).items():
             x = float(x)
             if not (0.0 <= x <= L * (1 + 1e-12)):

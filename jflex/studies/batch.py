@@ -1,0 +1,75 @@
+"""Batched studies: one compiled simulation mapped over a batch of parameter sets, on one
+device (``jax.vmap``) or sharded over all devices (``jax.sharding``).
+
+The batch axis is the leading axis of every leaf of the parameter pytree. Sharding splits
+it over a 1-d device mesh (``NamedSharding(Mesh(devices, ("batch",)), P("batch"))``):
+each device integrates its own members, with no communication (the adaptive steps of
+different members differ: under ``vmap`` a batch on one device takes as many steps as its
+slowest member, so a sharded batch also balances better).
+
+Several hosts: start every process with :func:`jax.distributed.initialize` (its
+coordinator address, process count and id, or the cluster's environment) before any other
+JAX call; :func:`jax.devices` then lists the devices of all hosts, every process calls
+:func:`sharded_map` with the same batch, each computes its own shards, and the result is
+gathered to every process.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
+from jaxtyping import PyTree
+
+
+def batch_size(batch: PyTree) -> int:
+    """The common leading dimension of all leaves of `batch`."""
+    sizes = {int(np.shape(x)[0]) for x in jax.tree.leaves(batch)}
+    if len(sizes) != 1:
+        raise ValueError(f"batch leaves have different leading sizes {sorted(sizes)}")
+    return sizes.pop()
+
+
+def stack(members: list[PyTree]) -> PyTree:
+    """A batch (leading axis) from a list of parameter pytrees of one structure."""
+    return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x, dtype=float) for x in xs]), *members)
+
+
+def vmap_study(f: Callable[[PyTree], PyTree], batch: PyTree) -> PyTree:
+    """``jax.vmap(f)(batch)`` on the default device: f over every member at once."""
+    return jax.vmap(f)(batch)
+
+
+def sharded_map(
+    f: Callable[[PyTree], PyTree], batch: PyTree, devices: list | None = None
+) -> PyTree:
+    """``jax.vmap(f)(batch)``, the batch split over `devices` (default: all devices of
+    all processes, :func:`jax.devices`).
+
+    The batch is padded to a multiple of the device count by repeating its last member
+    (results of the padding are dropped), placed with
+    ``NamedSharding(mesh, P("batch"))`` and mapped by one jitted ``vmap``. Returns host
+    (numpy) arrays of the full batch in every process.
+    """
+    devices = list(jax.devices() if devices is None else devices)
+    n, nd = batch_size(batch), len(devices)
+    pad = (-n) % nd
+    host = jax.tree.map(
+        lambda x: np.concatenate([np.asarray(x), np.repeat(np.asarray(x)[-1:], pad, 0)]), batch
+    )
+    mesh = Mesh(np.asarray(devices), ("batch",))
+    sharding = NamedSharding(mesh, P("batch"))
+    # every process supplies the shards of its own devices (the batch is the same everywhere)
+    placed = jax.tree.map(
+        lambda x: jax.make_array_from_callback(x.shape, sharding, lambda idx, x=x: x[idx]), host
+    )
+    out = jax.jit(jax.vmap(f), out_shardings=sharding)(placed)
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        out = multihost_utils.process_allgather(out, tiled=True)
+    return jax.tree.map(lambda x: np.asarray(x)[:n], out)

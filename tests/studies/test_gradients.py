@@ -1,0 +1,188 @@
+"""Exact gradients through `simulate`: forward mode (diffrax ForwardMode) on the explicit
+and implicit routes and reverse mode (RecursiveCheckpointAdjoint) through driver
+segments with impulsive momentum jumps, each against central finite differences, for
+material, section, length, tip mass, damping, driver and initial-state parameters; and
+no recompilation when parameter values change.
+
+Finite-difference error bound: the integrations run at rtol 1e-10 / atol 1e-12, so the
+outputs carry an integration error ~1e-10 relative; a central difference with relative
+step h has truncation error ~h^2 (|f'''| / |f'| = O(1) in the scaled parameters) and a
+noise error ~1e-10 / h. With h = 1e-4 both are ~1e-8..1e-6, so the bound 1e-5 on the
+error relative to the largest derivative entry is about ten times the expected error
+(measured: 1e-9..1e-7).
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jflex import studies
+from jflex.examples import spatial_manipulator, stiff_spin_up_beam
+from jflex.solvers import Explicit, Implicit
+
+TIGHT_EXPLICIT = Explicit(rtol=1e-10, atol=1e-12)
+TIGHT_IMPLICIT = Implicit(rtol=1e-10, atol=1e-12)
+T1 = 0.2
+TS = np.linspace(0.0, T1, 5)
+
+# the spin-up beam (L 3 m, 1 element), spun up in 1 s: parameters of every kind
+SPIN_P = {
+    "youngs_modulus": 7e10,  # material
+    "second_moment": 1.989e-6,  # section
+    "length": 3.0,  # geometry
+    "tip_mass": 2.0,  # rigid body
+    "damping_stiffness": 1e-3,  # damping
+    "omega_s": 6.0,  # driver
+    "T_s": 1.0,  # driver
+    "v0": 0.05,  # initial state: rate of the tip's transverse coordinate [m/s]
+}
+
+
+def _spin_build(p):
+    return stiff_spin_up_beam(n_elements=1, **{k: v for k, v in p.items() if k != "v0"})
+
+
+def _spin_y0(model, p):
+    q, qd = model.initial_state()
+    i = model.coordinate_names().index("beam.node1.v")
+    return q, qd.at[i].set(p["v0"])
+
+
+def _spin_out(sol):
+    d = sol.tip_deflection("beam")
+    return jnp.concatenate([d[:, 1], 10.0 * d[:, 0]])  # transverse and axial
+
+
+def _fd_check(f, J, p, keys, h=1e-4, bound=1e-5):
+    errs = {}
+    for k in keys:
+        dp = h * p[k]
+        up = dict(p, **{k: p[k] + dp})
+        dn = dict(p, **{k: p[k] - dp})
+        fd = (np.asarray(f(up)) - np.asarray(f(dn))) / (2 * dp)
+        ad = np.asarray(J[k])
+        errs[k] = float(np.max(np.abs(ad - fd)) / np.max(np.abs(fd)))
+        assert np.max(np.abs(fd)) > 0, k  # the output does depend on it
+    assert max(errs.values()) < bound, errs
+    return errs
+
+
+def _arrays(p):
+    return {k: jnp.asarray(v, dtype=float) for k, v in p.items()}
+
+
+# the implicit route's Newton (VeryChord) stops within kappa x tolerance of the stage
+# roots: output noise ~1e-10 relative, not differentiable; h = 1e-3 keeps it at ~1e-7 of
+# the derivative (truncation ~1e-6). Its four kinds: material, rigid body, driver, state.
+IMPLICIT_KEYS = ["youngs_modulus", "tip_mass", "omega_s", "v0"]
+
+
+@pytest.mark.parametrize(
+    "solver, keys, h",
+    [(TIGHT_EXPLICIT, list(SPIN_P), 1e-4), (TIGHT_IMPLICIT, IMPLICIT_KEYS, 1e-3)],
+    ids=["explicit", "implicit"],
+)
+def test_forward_mode_gradients_match_finite_differences(solver, keys, h):
+    free = {k: SPIN_P[k] for k in keys}
+    fixed = {k: v for k, v in SPIN_P.items() if k not in keys}
+
+    def build(p):
+        return _spin_build({**fixed, **p})
+
+    def y0(model, p):
+        return _spin_y0(model, {**fixed, **p})
+
+    f = studies.trajectory(
+        build, _spin_out, T1, ts=TS, initial_state=y0, solver=solver, mode="forward"
+    )
+    p = _arrays(free)
+    J = jax.jacfwd(f)(p)
+    _fd_check(f, J, p, keys, h=h)
+
+
+# the spatial manipulator (1 element), hub start at 0.05 s and pitch start at 0.1 s:
+# three driver segments, two impulsive momentum jumps
+MAN_T1 = 0.2
+MAN_TS = np.linspace(0.0, MAN_T1, 5)
+MAN_P = {
+    "youngs_modulus": 7e10,
+    "area": 0.005,
+    "tip_mass": 30.0,
+    "hub_radius": 0.5,
+    "omega_theta": float(np.pi),
+    "omega_beta": float(np.pi / 2),
+    "gravity": 9.81,
+}
+
+
+TRACES = {"count": 0}
+
+
+def _man_build(p):
+    TRACES["count"] += 1  # a Python side effect: runs only while JAX traces
+    return spatial_manipulator(n_elements=1, t_theta=0.05, t_beta=0.1, **p)
+
+
+def _man_out(sol):
+    d = sol.tip_deflection("beam")
+    return jnp.concatenate([d[:, 1], d[:, 2]])
+
+
+@pytest.fixture(scope="module")
+def manipulator_fns():
+    f = studies.trajectory(_man_build, _man_out, MAN_T1, ts=MAN_TS, solver=TIGHT_EXPLICIT)
+    loss = eqx.filter_jit(lambda p: jnp.sum(f(p) ** 2))
+    return f, loss
+
+
+def test_reverse_mode_gradient_through_momentum_jumps(manipulator_fns):
+    """jax.grad (checkpointed adjoint) of a scalar of the trajectory of a model whose
+    drivers jump twice (three scanned segments) against central differences."""
+    _, loss = manipulator_fns
+    p = _arrays(MAN_P)
+    g = jax.grad(loss)(p)
+    errs = {}
+    for k in MAN_P:
+        dp = 1e-4 * p[k]
+        fd = (loss(dict(p, **{k: p[k] + dp})) - loss(dict(p, **{k: p[k] - dp}))) / (2 * dp)
+        errs[k] = abs(float(g[k]) / float(fd) - 1.0)
+    assert max(errs.values()) < 1e-5, errs
+
+
+def test_failed_run_raises_under_grad(manipulator_fns):
+    """A run that fails raises at run time, naming the failure, instead of returning
+    inf/NaN values or gradients: here a beam 1e5 times softer under 100 g leaves the
+    small-deformation range (same compiled function: values, not structure)."""
+    f, loss = manipulator_fns
+    bad = _arrays(dict(MAN_P, youngs_modulus=7e5, gravity=981.0))
+    with pytest.raises(Exception, match="small-deformation range"):
+        jax.block_until_ready(f(bad))
+    with pytest.raises(Exception, match="small-deformation range"):
+        jax.block_until_ready(jax.grad(loss)(bad))
+
+
+def test_new_parameter_values_do_not_recompile(manipulator_fns):
+    f, _ = manipulator_fns
+    f(_arrays(MAN_P))
+    n = TRACES["count"]
+    assert n > 0
+    for scale in (1.1, 0.7):
+        f(_arrays({k: v * scale for k, v in MAN_P.items()}))
+    assert TRACES["count"] == n
+    # control: another parameter structure (gravity left at its default) does retrace
+    f(_arrays({k: v for k, v in MAN_P.items() if k != "gravity"}))
+    assert TRACES["count"] > n
+
+
+def test_parametrize_names_errors():
+    build = studies.parametrize(stiff_spin_up_beam, n_elements=1)
+    with pytest.raises(ValueError, match="has no parameter 'youngs'"):
+        build({"youngs": 1.0})
+    with pytest.raises(ValueError, match="both fixed and free"):
+        build({"n_elements": 2})
+    with pytest.raises(ValueError, match="has no parameter 'bogus'"):
+        studies.parametrize(stiff_spin_up_beam, bogus=1)
+    with pytest.raises(ValueError, match="mode must be"):
+        studies.adjoint_for("sideways")
