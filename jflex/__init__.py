@@ -4,7 +4,8 @@ Importing jflex switches JAX to float64 (``jax_enable_x64``): the stiff beam mod
 Set the environment variable ``JFLEX_FLOAT32=1`` before import to leave JAX's default.
 It also turns on JAX's persistent compilation cache (``~/.cache/jflex/jax``; set
 ``JFLEX_NO_CACHE=1`` to leave it off, ``JFLEX_CACHE_DIR`` to move it; see
-:func:`enable_compilation_cache`).
+:func:`enable_compilation_cache`). On CPU it routes batched triangular solves to XLA's own
+kernel (:mod:`jflex._lapack`: jaxlib 0.10's batched LAPACK path can deadlock under vmap).
 """
 
 import os as _os
@@ -14,7 +15,9 @@ import jax as _jax
 if _os.environ.get("JFLEX_FLOAT32", "0") != "1":
     _jax.config.update("jax_enable_x64", True)
 
-from . import _cache  # noqa: E402
+from . import _cache, _lapack  # noqa: E402
+
+_lapack.install()  # batched triangular solves off jaxlib's deadlocking LAPACK path
 
 _cache._enable_at_import()
 
