@@ -186,3 +186,36 @@ def test_parametrize_names_errors():
         studies.parametrize(stiff_spin_up_beam, bogus=1)
     with pytest.raises(ValueError, match="mode must be"):
         studies.adjoint_for("sideways")
+
+
+# the flexible slider-crank (closed loop, index-3 generalized-alpha, h = 1 ms) over the
+# first 40 ms of the torque ramp: material, section, geometry and driver parameters
+SC_P = {"rod_modulus": 0.5e8, "area": 7.854e-5, "rod_length": 0.304, "torque": 0.01}
+SC_T1 = 0.04
+SC_TS = np.linspace(0.0, SC_T1, 5)
+
+
+def _sc_out(sol):
+    from jflex.examples import slider_crank_outputs
+
+    out = slider_crank_outputs(sol)
+    # rod mid deflection (~1e-5 m here) and crank angle (~1e-2 rad) on one scale
+    return jnp.concatenate([1e3 * out["rod_mid_deflection"], out["crank_angle"]])
+
+
+def test_reverse_mode_gradient_through_the_closed_loop_slider_crank():
+    """jax.jacrev of the slider-crank trajectory through generalized-alpha (each Newton
+    solve differentiated by the implicit function theorem, the time loop checkpointed)
+    against central differences. Newton stops at |dx| < 1e-12 relative here, so the outputs
+    carry ~1e-12 relative noise; h = 1e-4 gives truncation ~1e-8 and noise ~1e-8: bound
+    1e-5 as for the other cases."""
+    from jflex.examples import slider_crank
+    from jflex.solvers import GeneralizedAlpha
+
+    solver = GeneralizedAlpha(rho_inf=0.8, dt=1e-3, newton_rtol=1e-12, newton_atol=1e-14)
+    f = studies.trajectory(
+        lambda p: slider_crank(**p), _sc_out, SC_T1, ts=SC_TS, solver=solver, mode="reverse"
+    )
+    p = _arrays(SC_P)
+    J = jax.jacrev(f)(p)
+    _fd_check(f, J, p, list(SC_P))

@@ -6,7 +6,9 @@ index-3 generalized-alpha (rho_inf 0.8, h = 1 ms). Measured: rod midpoint deflec
 within 1.3 % of its peak before the torque cut-off at 0.7 s and 1.9 % over the run (the
 remainder: 2 cubic elements for the rod's bending shape plus the FFR approximation; after
 0.7 s the reference itself carries an unconverged +-5e-6 m ripple), crank angle within
-0.06 % and slider position within 7e-5 m.
+0.06 % and slider position within 7e-5 m. Convergence: with 4 rod elements the midpoint
+error before 0.7 s falls from 1.32 % to 0.44 % of the peak (2 crank elements: 0.43 %, the
+stiff crank needs one); the rest is the FFR beam against the reference's exact one.
 """
 
 import numpy as np
@@ -65,3 +67,47 @@ def test_constraints_energy_and_reactions(paper_run):
     assert np.abs(E - E[0] - work).max() < 0.01 * work.max()
     R = np.asarray(sol.joint_reaction("pivot"))
     np.testing.assert_allclose(R[t < 0.699, 5], torque[t < 0.699], rtol=1e-6, atol=1e-12)
+
+
+def test_more_rod_elements_converge_towards_the_reference(paper_run, reference):
+    """Paper discretisation (crank 1, rod 2) against crank 1, rod 4 over 0-0.7 s (before
+    the torque cut-off and the reference's ripple): measured 1.32 % and 0.44 % of the
+    peak; the test asks for a 2x smaller error and < 0.6 %."""
+    _, out, ref = paper_run
+    before = ref["t"] <= 0.7 + 1e-12
+    ts = ref["t"][before]
+    r = ref["rod_mid_deflection"]
+    peak = np.abs(r).max()
+    err2 = np.abs(out["rod_mid_deflection"][before] - r[before]).max() / peak
+    model = jflex.examples.slider_crank(rod_elements=4)
+    sol = jflex.simulate(
+        model, float(ts[-1]), ts=ts, solver=jflex.solvers.GeneralizedAlpha(dt=1e-3)
+    )
+    d4 = np.asarray(jflex.examples.slider_crank_outputs(sol)["rod_mid_deflection"])
+    err4 = np.abs(d4 - r[before]).max() / peak
+    assert err4 < 0.006, err4
+    assert err4 < 0.5 * err2, (err2, err4)
+
+
+def test_index1_and_generalized_alpha_routes_agree():
+    """The same model through both routes over the first 30 ms (the index-1 route needs
+    ~6000 steps per second of motion here, for the crank's axial modes): Kvaerno5 with
+    Baumgarte stabilisation (rtol 1e-6) against index-3 generalized-alpha at h = 0.25 ms.
+    Measured: rod midpoint 1.1e-8 m of 5.0e-5 m (2e-4), crank angle 6.8e-7 of 7.1e-4 rad
+    (1e-3, generalized-alpha's O(h^2) phase error), slider 3.5e-11 m; both drift < 1e-18."""
+    ts = np.linspace(0.0, 0.03, 11)
+    model = jflex.examples.slider_crank()
+    outs = {}
+    for name, solver in [
+        ("ga", jflex.solvers.GeneralizedAlpha(dt=2.5e-4)),
+        ("index-1", jflex.solvers.Implicit()),
+    ]:
+        sol = jflex.simulate(model, 0.03, ts=ts, solver=solver)
+        assert np.asarray(sol.constraint_drift())[:, 0].max() < 1e-12
+        outs[name] = {k: np.asarray(v) for k, v in jflex.examples.slider_crank_outputs(sol).items()}
+    a, b = outs["ga"], outs["index-1"]
+    d = a["rod_mid_deflection"]
+    assert np.abs(d).max() > 4e-5  # the rod is bending
+    assert np.abs(d - b["rod_mid_deflection"]).max() < 1e-3 * np.abs(d).max()
+    assert np.abs(a["crank_angle"] - b["crank_angle"]).max() < 5e-3 * np.abs(a["crank_angle"]).max()
+    assert np.abs(a["slider_x"] - b["slider_x"]).max() < 1e-9
