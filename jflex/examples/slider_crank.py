@@ -83,7 +83,7 @@ def slider_crank(
     """
     J = 2.0 * jnp.asarray(second_moment) if torsion_constant is None else torsion_constant
 
-    def link(name, length, modulus, n, reference, markers):
+    def link(name, length, modulus, n, reference, fractions):
         section = BeamSection(
             E=modulus,
             G=jnp.asarray(modulus) / (2.0 * (1.0 + jnp.asarray(poisson))),
@@ -101,7 +101,7 @@ def slider_crank(
             formulation=formulation,
             rotary_inertia=rotary_inertia,
         )
-        return mbs.FlexibleBody(name, beam, markers=markers)
+        return mbs.FlexibleBody(name, beam, fractions=fractions)
 
     crank = link("crank", crank_length, crank_modulus, crank_elements, "clamped-free", None)
     rod = link(
@@ -110,7 +110,7 @@ def slider_crank(
         rod_modulus,
         rod_elements,
         "pinned-pinned",
-        {"mid": 0.5 * jnp.asarray(rod_length)},
+        {"mid": 0.5},
     )
     joints = [
         mbs.Revolute(

@@ -152,26 +152,42 @@ class FlexibleBody(AbstractBody):
     """An FFR beam body (:class:`jflex.fem.Beam`) with its frame at the beam's root.
 
     **Arguments:** `name`; `beam`; `markers`: name -> x [m] along the centre line
-    (0 <= x <= L). ``"root"`` (x = 0) and ``"tip"`` (x = L) always exist. Marker frames
-    follow the cross-section: position u_G(x) and the small rotations of paper eq. 3.7.
+    (0 <= x <= L); `fractions`: name -> x / L in [0, 1], for markers on a beam whose length
+    is a traced parameter (jit/grad/vmap), where x in metres cannot be placed.
+    ``"root"`` (x = 0) and ``"tip"`` (x = L) always exist. Marker frames follow the
+    cross-section: position u_G(x) and the small rotations of paper eq. 3.7.
     """
 
     name: str = eqx.field(static=True)
     beam: Beam
     marker_fractions: dict[str, float] = eqx.field(static=True)
 
-    def __init__(self, name: str, beam: Beam, markers: Mapping[str, float] | None = None):
+    def __init__(
+        self,
+        name: str,
+        beam: Beam,
+        markers: Mapping[str, float] | None = None,
+        *,
+        fractions: Mapping[str, float] | None = None,
+    ):
         if not isinstance(beam, Beam):
             raise ValueError(f"flexible body {name!r}: beam must be a jflex.fem.Beam")
         fr = {"root": 0.0, "tip": 1.0}
+        for k, f in (fractions or {}).items():
+            f = float(f)
+            if not 0.0 <= f <= 1.0:
+                raise ValueError(f"marker {name}.{k}: fraction {f} of the length is not in [0, 1]")
+            if k in (markers or {}):
+                raise ValueError(f"marker {name}.{k} is given both in metres and as a fraction")
+            fr[k] = f
         if markers:
             try:
                 L = float(beam.length)
             except TypeError:  # a tracer (the length is a parameter under jit/grad/vmap)
                 raise ValueError(
                     f"flexible body {name!r}: markers at x [m] need a concrete beam length, "
-                    "but it is traced here (a jit/grad/vmap parameter); place them outside "
-                    "the transformed function or keep the length fixed"
+                    "but it is traced here (a jit/grad/vmap parameter); give them as "
+                    "fractions=... of the length, or keep the length fixed"
                 ) from None
         for k, x in (markers or {}).items():
             x = float(x)

@@ -235,3 +235,26 @@ def test_bad_inertia_and_markers_and_loads():
         jflex.Model(["a"], [])
     with pytest.raises(ValueError, match="is not a joint"):
         jflex.Model([_rigid("a")], [("j", "ground", "a")])
+
+
+def test_markers_as_fractions_of_a_traced_length():
+    """Markers in metres need a concrete length; fractions place them on a beam whose
+    length is a jit/grad parameter, at the same point as x = f L."""
+    import jax
+
+    b = _beam(2)
+    by_x = mbs.FlexibleBody("beam", b, markers={"mid": 0.5 * float(b.length)})
+    by_f = mbs.FlexibleBody("beam", b, fractions={"mid": 0.5})
+    assert by_x.marker_fractions == by_f.marker_fractions
+
+    def frac(L):
+        beam = jflex.Beam(L, jflex.BeamSection(1e7, 4e6, 1000.0, 1e-3, 1e-7), 2)
+        with pytest.raises(ValueError, match="need a concrete beam length.*fractions="):
+            mbs.FlexibleBody("beam", beam, markers={"mid": 0.5})
+        return mbs.FlexibleBody("beam", beam, fractions={"mid": 0.5}).beam.length
+
+    assert float(jax.jit(frac)(2.0)) == 2.0
+    with pytest.raises(ValueError, match=r"marker beam.mid: fraction 1.5 of the length"):
+        mbs.FlexibleBody("beam", b, fractions={"mid": 1.5})
+    with pytest.raises(ValueError, match="marker beam.mid is given both"):
+        mbs.FlexibleBody("beam", b, markers={"mid": 0.1}, fractions={"mid": 0.5})

@@ -190,7 +190,7 @@ def test_parametrize_names_errors():
 
 # the flexible slider-crank (closed loop, index-3 generalized-alpha, h = 1 ms) over the
 # first 40 ms of the torque ramp: material, section, geometry and driver parameters
-SC_P = {"rod_modulus": 0.5e8, "area": 7.854e-5, "rod_length": 0.304, "torque": 0.01}
+SC_P = {"rod_modulus": 0.5e8, "area": 7.854e-5, "crank_length": 0.152, "torque": 0.01}
 SC_T1 = 0.04
 SC_TS = np.linspace(0.0, SC_T1, 5)
 
