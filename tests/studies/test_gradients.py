@@ -220,3 +220,27 @@ def test_reverse_mode_gradient_through_the_closed_loop_slider_crank():
     p = _arrays(SC_P)
     J = jax.jacrev(f)(p)
     _fd_check(f, J, p, list(SC_P))
+
+
+def test_reverse_mode_gradient_through_the_implicit_route():
+    """jax.grad through Kvaerno5 (RecursiveCheckpointAdjoint; diffrax differentiates its
+    Newton solves by the implicit function theorem) against central differences with
+    h = 1e-3 (the Newton noise, as for the forward-mode case above). Measured relative
+    errors: 1.5e-6 (modulus), 4.6e-9 (tip mass)."""
+    keys = ["youngs_modulus", "tip_mass"]
+    fixed = {k: v for k, v in SPIN_P.items() if k not in keys}
+    f = studies.trajectory(
+        lambda p: _spin_build({**fixed, **p}),
+        lambda s: s.tip_deflection("beam")[:, 1],
+        T1,
+        ts=TS,
+        solver=TIGHT_IMPLICIT,
+        mode="reverse",
+    )
+    loss = eqx.filter_jit(lambda p: jnp.sum(f(p) ** 2))
+    p = _arrays({k: SPIN_P[k] for k in keys})
+    g = jax.grad(loss)(p)
+    for k in keys:
+        dp = 1e-3 * p[k]
+        fd = (loss(dict(p, **{k: p[k] + dp})) - loss(dict(p, **{k: p[k] - dp}))) / (2 * dp)
+        assert abs(float(g[k]) / float(fd) - 1.0) < 1e-5, (k, float(g[k]), float(fd))
