@@ -199,7 +199,7 @@ def _sc_out(sol):
     from jflex.examples import slider_crank_outputs
 
     out = slider_crank_outputs(sol)
-    # rod mid deflection (~1e-5 m here) and crank angle (~1e-2 rad) on one scale
+    # rod mid deflection (up to ~1e-4 m by 40 ms, x 1e3) and crank angle (~1e-3 rad)
     return jnp.concatenate([1e3 * out["rod_mid_deflection"], out["crank_angle"]])
 
 
