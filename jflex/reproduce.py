@@ -740,6 +740,7 @@ CASES: tuple[Case, ...] = (
         {"n_elements": 2, "formulation": "nonlinear"},
         quick_t1=1.2,
         primary="tip_magnitude",
+        solver="generalized-alpha",
         description="spatial manipulator with tip mass (paper Fig. 10-13)",
     ),
 )

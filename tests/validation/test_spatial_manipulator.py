@@ -18,7 +18,10 @@ import jflex
 pytestmark = pytest.mark.slow
 
 COLS = ("tip_y_b", "tip_z_b", "tip_x_b_shortening", "tip_magnitude")
-SOLVER = jflex.solvers.Implicit(rtol=1e-5, atol=1e-7)
+# 1 ms generalized-alpha steps (the example's default): the tolerances below were first
+# measured with Kvaerno5 (rtol 1e-5); over 0-3 s both are 0.28 m from the reference at
+# worst (0.283 m Kvaerno5, 0.286 m here; benchmarks/bench_dae.py)
+SOLVER = jflex.solvers.GeneralizedAlpha(dt=1e-3)
 
 
 def _run(n_elements, t1=3.0, **params):
