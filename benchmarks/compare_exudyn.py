@@ -1,6 +1,7 @@
 """jflex against Exudyn on the paper's flexible spin-up beam, in one process (issue 6).
 
     python benchmarks/compare_exudyn.py [--repeats 3] [--batch 256] [--elements 2]
+                                        [--solver generalized-alpha] [--dt 0.01]
                                         [--modeling 1 10 50] [--json out.json]
 
 Prints absolute figures, accuracy against ``spinup_flexible.csv`` (max |error| of the tip
@@ -9,13 +10,17 @@ transverse deflection over 0-20 s) and the ratios of the issue's targets:
 - modeling time (build + trace + compile of ``simulate``) for --modeling element counts,
   in this process (no persistent cache: JFLEX_NO_CACHE=1 is set here) and in a second
   process loading the compiled program from a fresh persistent cache;
-- one run after compilation (median of --repeats) against Exudyn's ``SolveDynamic`` (ANCF
-  cable, 8 elements, 4000 generalized-alpha steps);
+- one run after compilation (median of --repeats) with --solver (generalized-alpha with
+  fixed --dt steps, or implicit: Kvaerno5 rtol 1e-6), its error against the reference and
+  against a converged jflex run (10 elements, dt / 4: the discretisation error), against
+  Exudyn's ``SolveDynamic`` (ANCF cable) for each of --exudyn-configs (elements:steps):
+  the issue's 8:4000 and the cheapest one at least as accurate as jflex (matched accuracy);
 - a --batch ``jax.vmap`` over the final hub rate: time per variant against Exudyn's run;
 - ``jax.grad`` of a trajectory loss (mean squared tip error against the reference) with
   respect to 4 parameters (E, rho, I, omega_s) against one forward run of the same loss;
-- the spatial manipulator's whole job (build, static equilibrium, compile, run 3 s) with 2
-  elements, in fresh processes, against the paper's MapleSim (< 10 s) and ADAMS (2.6 min).
+- the spatial manipulator's whole job (build, static equilibrium, compile, run 3 s with
+  1 ms generalized-alpha steps) with 2 elements, in fresh processes, against the paper's
+  MapleSim (< 10 s) and ADAMS (2.6 min).
 
 Wall times are medians, cpu the process CPU time (all threads) of the same calls: on a
 shared machine the wall time includes waiting for a core, cpu does not.
@@ -86,16 +91,23 @@ def with_params(model, prm):
     return eqx.tree_at(lambda m: m.joints[0].driver.omega_s, model, prm["omega_s"])
 
 
-def tip_history(model, params, ts):
+def make_solver(kind, dt):
+    if kind == "generalized-alpha":
+        return jflex.solvers.GeneralizedAlpha(dt=dt)
+    return jflex.solvers.Implicit()  # Kvaerno5, rtol 1e-6
+
+
+def tip_history(model, params, ts, solver):
     """Tip transverse deflection [m] at `ts` of the spin-up `model` with `params`."""
-    sol = jflex.simulate(with_params(model, params), T1, ts=ts, throw=False)
+    sol = jflex.simulate(with_params(model, params), T1, ts=ts, throw=False, solver=solver)
     return sol.tip_deflection("beam")[:, 1]
 
 
-def modeling_time(n, t1=0.1):
+def modeling_time(n, solver, t1=0.1):
     """Build + trace + compile of simulate for n elements (a short run: the time is all
     compile), measured as the first call minus the median of three more."""
-    run = lambda: jflex.simulate(jflex.examples.spin_up_beam(n_elements=n), t1, n_save=11).q
+    model = lambda: jflex.examples.spin_up_beam(n_elements=n)
+    run = lambda: jflex.simulate(model(), t1, n_save=11, solver=solver).q
     _, first, _ = timed(run)
     again = median_times(run, repeats=3)[0]
     return first - again
@@ -109,12 +121,13 @@ import jax.monitoring as mon
 hits = []
 mon.register_event_listener(lambda name, **kw: hits.append(name) if name.endswith("cache_hits") else None)
 m = jflex.examples.spin_up_beam(n_elements=int(sys.argv[1]))
-jflex.simulate(m, 0.1, n_save=11).q.block_until_ready()
+s = jflex.solvers.GeneralizedAlpha(dt=float(sys.argv[2])) if len(sys.argv) > 2 else None
+jflex.simulate(m, 0.1, n_save=11, solver=s).q.block_until_ready()
 print(time.perf_counter() - t, len(hits))
 """
 
 
-def second_process_modeling(n, cache_dir):
+def second_process_modeling(n, cache_dir, dt=None):
     """Wall time [s] of a whole process (import, build, simulate 0.1 s) with the persistent
     cache in `cache_dir`: run once to fill it, then measured; returns (cold, warm, hits)."""
     env = {k: v for k, v in os.environ.items() if k != "JFLEX_NO_CACHE"}
@@ -122,7 +135,7 @@ def second_process_modeling(n, cache_dir):
     out = []
     for _ in range(2):
         r = subprocess.run(
-            [sys.executable, "-c", _SECOND_PROCESS, str(n)],
+            [sys.executable, "-c", _SECOND_PROCESS, str(n)] + ([str(dt)] if dt else []),
             env=env,
             capture_output=True,
             text=True,
@@ -142,7 +155,8 @@ import jflex
 ex = jflex.examples.get_example("spatial-manipulator")
 m = ex.build(n_elements=2)
 y0 = ex.initial_state(m)
-sol = jflex.simulate(m, 3.0, ts=np.linspace(0, 3, 3001), y0=y0)
+ga = jflex.solvers.GeneralizedAlpha(dt=1e-3)
+sol = jflex.simulate(m, 3.0, ts=np.linspace(0, 3, 3001), y0=y0, solver=ga)
 out = ex.outputs(sol)
 d = np.asarray(out["tip_magnitude"])
 print(time.perf_counter() - t, float(d.max()))
@@ -181,7 +195,16 @@ def main(argv=None):
     p.add_argument("--elements", type=int, default=2, help="jflex elements for the runs")
     p.add_argument("--batch", type=int, default=256)
     p.add_argument("--modeling", type=int, nargs="*", default=[1, 10, 50])
-    p.add_argument("--exudyn-steps", type=int, default=4000)
+    p.add_argument(
+        "--solver", choices=["generalized-alpha", "implicit"], default="generalized-alpha"
+    )
+    p.add_argument("--dt", type=float, default=0.01, help="generalized-alpha step [s]")
+    p.add_argument(
+        "--exudyn-configs",
+        nargs="*",
+        default=["8:4000", "4:2000", "3:2000", "2:2000"],
+        help="Exudyn runs as elements:steps (the first is the issue's yardstick)",
+    )
     p.add_argument(
         "--skip",
         nargs="*",
@@ -202,13 +225,17 @@ def main(argv=None):
     peak_ref = float(v_ref.min())
     print(f"jax {jax.__version__}, jflex {jflex.__version__}, {os.cpu_count()} cores, float64")
 
+    solver = make_solver(a.solver, a.dt)
+    label = f"generalized-alpha h {a.dt:g} s" if a.solver != "implicit" else "Kvaerno5 rtol 1e-6"
+    R["solver"] = label
     if "modeling" not in a.skip:
-        print("\nModeling time of the spin-up beam (build + trace + compile of simulate)")
+        print(f"\nModeling time of the spin-up beam (build + trace + compile of simulate, {label})")
         R["modeling"] = {}
+        dt = a.dt if a.solver != "implicit" else None
         with tempfile.TemporaryDirectory() as d:
             for n in a.modeling:
-                m = modeling_time(n)
-                cold, warm, hits = second_process_modeling(n, Path(d) / f"n{n}")
+                m = modeling_time(n, solver)
+                cold, warm, hits = second_process_modeling(n, Path(d) / f"n{n}", dt)
                 R["modeling"][n] = dict(
                     in_process=m, process_cold=cold, process_warm=warm, hits=hits
                 )
@@ -224,93 +251,144 @@ def main(argv=None):
     model = jflex.examples.spin_up_beam(n_elements=n)
     defaults = dict(youngs_modulus=7e10, density=3000.0, second_moment=2e-7, omega_s=6.0)
     params = {k: jnp.asarray(v) for k, v in defaults.items()}
-    f = jax.jit(lambda prm: tip_history(model, prm, ts))
+    f = jax.jit(lambda prm: tip_history(model, prm, ts, solver))
     if "run" not in a.skip:
         v, first, _ = timed(f, params)
         run_w, run_c = median_times(f, params, repeats=a.repeats)
         err = float(np.max(np.abs(np.asarray(v) - v_ref)))
+        # the discretisation error: against a converged jflex run (10 elements, dt / 4)
+        fine = jflex.examples.spin_up_beam(n_elements=10)
+        fine_solver = make_solver(a.solver, a.dt / 4)
+        v_fine = np.asarray(tip_history(fine, params, ts, fine_solver))
+        disc = float(np.max(np.abs(np.asarray(v) - v_fine)))
+        err_fine = float(np.max(np.abs(v_fine - v_ref)))
         R["jflex_run"] = dict(
-            wall=run_w, cpu=run_c, first_call=first, max_err=err, peak=float(np.min(v))
+            wall=run_w,
+            cpu=run_c,
+            first_call=first,
+            max_err=err,
+            discretisation_err=disc,
+            converged_err=err_fine,
+            peak=float(np.min(v)),
         )
         print(
-            f"\njflex spin-up, {n} elements, Kvaerno5 rtol 1e-6: run {run_w:.3f} s "
-            f"(cpu {run_c:.3f} s), first call {first:.1f} s; peak {float(np.min(v)):.5f} m "
-            f"(reference {peak_ref:.5f}), max |error| {err:.2e} m"
+            f"\njflex spin-up, {n} elements, {label}: run {run_w:.3f} s (cpu {run_c:.3f} s), "
+            f"first call {first:.1f} s; peak {float(np.min(v)):.5f} m (reference "
+            f"{peak_ref:.5f}), max |error| {err:.2e} m\n"
+            f"  against converged jflex (10 elements, dt / 4) {disc:.2e} m; converged jflex "
+            f"against the reference {err_fine:.2e} m (the FFR beam's foreshortening "
+            f"approximation against the exact beam)"
         )
     if "exudyn" not in a.skip:
         from exudyn_models import spin_up
 
-        ws, cs = [], []
-        for _ in range(max(1, a.repeats)):
-            c = time.process_time()
-            t, vx, _, _, w = spin_up(n_steps=a.exudyn_steps)
-            ws.append(w)
-            cs.append(time.process_time() - c)
-        ex_err = float(np.max(np.abs(np.interp(t_ref, t, vx) - v_ref)))
-        R["exudyn_run"] = dict(
-            wall=statistics.median(ws),
-            cpu=statistics.median(cs),
-            max_err=ex_err,
-            peak=float(vx.min()),
-            steps=a.exudyn_steps,
-        )
-        print(
-            f"Exudyn ANCF cable 8 elements, {a.exudyn_steps} generalized-alpha steps: "
-            f"solve {statistics.median(ws):.3f} s (cpu {statistics.median(cs):.3f} s); "
-            f"max |error| {ex_err:.2e} m"
-        )
+        R["exudyn_runs"] = []
+        for cfg in a.exudyn_configs:
+            ne, steps = (int(x) for x in cfg.split(":"))
+            ws, cs = [], []
+            for _ in range(max(1, a.repeats)):
+                c = time.process_time()
+                t, vx, _, _, w = spin_up(n_elements=ne, n_steps=steps)
+                ws.append(w)
+                cs.append(time.process_time() - c)
+            ex_err = float(np.max(np.abs(np.interp(t_ref, t, vx) - v_ref)))
+            R["exudyn_runs"].append(
+                dict(
+                    elements=ne,
+                    steps=steps,
+                    wall=statistics.median(ws),
+                    cpu=statistics.median(cs),
+                    max_err=ex_err,
+                )
+            )
+            print(
+                f"Exudyn ANCF cable {ne} elements, {steps} generalized-alpha steps: solve "
+                f"{statistics.median(ws):.3f} s (cpu {statistics.median(cs):.3f} s); "
+                f"max |error| {ex_err:.2e} m"
+            )
+        R["exudyn_run"] = R["exudyn_runs"][0]  # the issue's yardstick
         if "jflex_run" in R:
-            r = R["jflex_run"]["wall"] / R["exudyn_run"]["wall"]
-            rc = R["jflex_run"]["cpu"] / R["exudyn_run"]["cpu"]
-            print(f"  ratio jflex run / Exudyn solve: {r:.3f} wall, {rc:.3f} cpu (target <= 0.5)")
+            jr = R["jflex_run"]
+            ok = [r for r in R["exudyn_runs"] if r["max_err"] <= jr["max_err"]]
+            R["exudyn_matched"] = min(ok, key=lambda r: r["wall"]) if ok else None
+            for name, ex in (("the issue's", R["exudyn_run"]), ("matched", R["exudyn_matched"])):
+                if ex is None:
+                    print(f"  no Exudyn run is as accurate as jflex ({jr['max_err']:.2e} m)")
+                    continue
+                print(
+                    f"  ratio jflex run / Exudyn solve ({name}: {ex['elements']} el., "
+                    f"{ex['steps']} steps, {ex['max_err']:.2e} m): {jr['wall'] / ex['wall']:.3f} "
+                    f"wall, {jr['cpu'] / ex['cpu']:.3f} cpu (target <= 0.5)"
+                )
 
     save()
     if "batch" not in a.skip:
         omegas = jnp.linspace(5.0, 7.0, a.batch)
-        fb = jax.jit(jax.vmap(lambda w: tip_history(model, {**params, "omega_s": w}, ts)))
+        fb = jax.jit(jax.vmap(lambda w: tip_history(model, {**params, "omega_s": w}, ts, solver)))
         vb, first_b, _ = timed(fb, omegas)
         bw, bc = median_times(fb, omegas, repeats=max(1, a.repeats - 1))
         ok = bool(np.all(np.isfinite(np.asarray(vb))))
+        # the member at the default rate equals the single run
+        i6 = int(np.argmin(np.abs(np.asarray(omegas) - 6.0)))
+        v6 = np.asarray(tip_history(model, {**params, "omega_s": omegas[i6]}, ts, solver))
+        dev = float(np.max(np.abs(np.asarray(vb)[i6] - v6)))
         R["batch"] = dict(
-            wall=bw, cpu=bc, per_variant=bw / a.batch, first_call=first_b, all_finite=ok
+            wall=bw,
+            cpu=bc,
+            per_variant=bw / a.batch,
+            first_call=first_b,
+            all_finite=ok,
+            member_vs_single=dev,
         )
         print(
             f"\nvmap batch of {a.batch} hub rates: {bw:.2f} s (cpu {bc:.2f} s), "
-            f"{1e3 * bw / a.batch:.1f} ms per variant; all finite: {ok}"
+            f"{1e3 * bw / a.batch:.1f} ms per variant; all finite: {ok}; a member against "
+            f"its single run: {dev:.1e} m"
         )
         if "exudyn_run" in R:
-            print(
-                f"  ratio per variant / Exudyn solve: "
-                f"{bw / a.batch / R['exudyn_run']['wall']:.4f} (target <= 0.05)"
-            )
+            for name, ex in (
+                ("the issue's", R["exudyn_run"]),
+                ("matched", R.get("exudyn_matched")),
+            ):
+                if ex:
+                    print(
+                        f"  ratio per variant / Exudyn solve ({name}): "
+                        f"{bw / a.batch / ex['wall']:.4f} (target <= 0.05)"
+                    )
 
     save()
     if "grad" not in a.skip:
         vref = jnp.asarray(v_ref)
-        loss = lambda prm: jnp.mean((tip_history(model, prm, ts) - vref) ** 2)
+        # reverse mode needs the checkpointed loop, forward mode the plain one
+        rev_solver = solver
+        fwd_solver = (
+            eqx.tree_at(lambda s: s.loop, solver, "lax") if a.solver != "implicit" else solver
+        )
+        loss_with = lambda s: lambda prm: jnp.mean((tip_history(model, prm, ts, s) - vref) ** 2)
         scale = {k: jnp.asarray(v) for k, v in defaults.items()}
         # gradients w.r.t. relative changes, so that the four entries are comparable
-        rel = lambda z: loss({k: scale[k] * (1.0 + z[i]) for i, k in enumerate(scale)})
-        fl, fg = jax.jit(rel), jax.jit(jax.grad(rel))
+        rel_with = lambda s: (
+            lambda z: loss_with(s)({k: scale[k] * (1.0 + z[i]) for i, k in enumerate(scale)})
+        )
+        fl = jax.jit(rel_with(rev_solver))
         z = jnp.zeros(4)
         timed(fl, z)
-        g, gfirst, _ = timed(fg, z)
         lw, lc = median_times(fl, z, repeats=a.repeats)
-        gw, gc = median_times(fg, z, repeats=a.repeats)
-        R["grad"] = dict(
-            loss_wall=lw,
-            grad_wall=gw,
-            loss_cpu=lc,
-            grad_cpu=gc,
-            ratio=gw / lw,
-            grad=[float(x) for x in g],
-            first_call=gfirst,
-        )
-        print(
-            f"\njax.grad of the trajectory loss w.r.t. (E, rho, I, omega_s): {gw:.3f} s "
-            f"(cpu {gc:.3f}) vs forward {lw:.3f} s (cpu {lc:.3f}): ratio {gw / lw:.2f} "
-            f"(target <= 5); dloss/dlog p = {np.asarray(g)}"
-        )
+        R["grad"] = dict(loss_wall=lw, loss_cpu=lc)
+        for mode, fg in (
+            ("grad", jax.jit(jax.grad(rel_with(rev_solver)))),
+            ("jacfwd", jax.jit(jax.jacfwd(rel_with(fwd_solver)))),
+        ):
+            g, gfirst, _ = timed(fg, z)
+            gw, gc = median_times(fg, z, repeats=a.repeats)
+            R["grad"][mode] = dict(
+                wall=gw, cpu=gc, ratio=gw / lw, grad=[float(x) for x in g], first_call=gfirst
+            )
+            print(
+                f"\njax.{mode} of the trajectory loss w.r.t. (E, rho, I, omega_s): {gw:.3f} s "
+                f"(cpu {gc:.3f}) vs forward {lw:.3f} s (cpu {lc:.3f}): ratio {gw / lw:.2f} "
+                f"(target <= 5); dloss/dlog p = {np.asarray(g)}"
+            )
 
     save()
     if "manipulator" not in a.skip:

@@ -20,6 +20,7 @@ from importlib import metadata
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+KEPT_FROM = "## bench_dae.py output"
 
 
 def _run(args, **extra_env):
@@ -95,41 +96,78 @@ def main():
             )
         )
     if "jflex_run" in R and "exudyn_run" in R:
-        j, e = R["jflex_run"], R["exudyn_run"]
+        j, e, em = R["jflex_run"], R["exudyn_run"], R.get("exudyn_matched")
+        solver = R.get("solver", "Kvaerno5 rtol 1e-6")
+        cmp = lambda x: (
+            f"{j['wall']:.3f} s vs {x['wall']:.3f} s: {j['wall'] / x['wall']:.3f}x wall, "
+            f"{j['cpu'] / x['cpu']:.3f}x cpu"
+        )
         rows.append(
             (
-                "One run vs Exudyn (ANCF 8 el., 4000 steps)",
+                f"One run ({R['elements']} el., {solver}) vs Exudyn, "
+                f"ANCF {e['elements']} el., {e['steps']} steps",
                 "<= 0.5x",
-                f"{j['wall']:.3f} s vs {e['wall']:.3f} s: {j['wall'] / e['wall']:.3f}x wall, "
-                f"{j['cpu'] / e['cpu']:.3f}x cpu",
+                cmp(e),
             )
         )
+        if em:
+            rows.append(
+                (
+                    f"... vs Exudyn at matched accuracy (cheapest run at least as accurate: "
+                    f"{em['elements']} el., {em['steps']} steps)",
+                    "<= 0.5x",
+                    cmp(em),
+                )
+            )
+        extra = ""
+        if "discretisation_err" in j:
+            extra = (
+                f"; against converged jflex {j['discretisation_err']:.2e} m; converged jflex "
+                f"against the reference {j['converged_err']:.2e} m (FFR model error)"
+            )
         rows.append(
             (
                 "Accuracy, max abs error vs spinup_flexible.csv",
                 "1e-3 m",
-                f"jflex {j['max_err']:.2e} m ({R['elements']} el.), Exudyn {e['max_err']:.2e} m",
+                f"jflex {j['max_err']:.2e} m{extra}; Exudyn "
+                + ", ".join(
+                    f"{r['elements']}:{r['steps']} {r['max_err']:.1e} m"
+                    for r in R.get("exudyn_runs", [e])
+                ),
             )
         )
     if isinstance(R.get("batch"), dict) and "exudyn_run" in R:
         b = R["batch"]
         size = round(b["wall"] / b["per_variant"])
+        em = R.get("exudyn_matched")
         rows.append(
             (
                 f"vmap batch ({size} variants), per variant",
                 "<= 0.05x Exudyn",
-                f"{1e3 * b['per_variant']:.1f} ms: {b['per_variant'] / R['exudyn_run']['wall']:.4f}x",
+                f"{1e3 * b['per_variant']:.1f} ms: {b['per_variant'] / R['exudyn_run']['wall']:.4f}x"
+                + (f" ({b['per_variant'] / em['wall']:.4f}x matched)" if em else ""),
             )
         )
     if "grad" in R:
         g = R["grad"]
-        rows.append(
-            (
-                "jax.grad (4 parameters) vs forward",
-                "<= 5x",
-                f"{g['grad_wall']:.3f} s vs {g['loss_wall']:.3f} s: {g['ratio']:.2f}x",
-            )
-        )
+        for mode in ("grad", "jacfwd"):
+            if isinstance(g.get(mode), dict):
+                rows.append(
+                    (
+                        f"jax.{mode} (4 parameters) vs forward",
+                        "<= 5x",
+                        f"{g[mode]['wall']:.3f} s vs {g['loss_wall']:.3f} s: "
+                        f"{g[mode]['ratio']:.2f}x",
+                    )
+                )
+            elif mode == "grad" and "grad_wall" in g:  # older result files
+                rows.append(
+                    (
+                        "jax.grad (4 parameters) vs forward",
+                        "<= 5x",
+                        f"{g['grad_wall']:.3f} s vs {g['loss_wall']:.3f} s: {g['ratio']:.2f}x",
+                    )
+                )
     if "manipulator" in R:
         m = R["manipulator"]
         rows.append(
@@ -184,7 +222,12 @@ def main():
         "```",
         "",
     ]
-    a.out.write_text("\n".join(lines))
+    kept = ""
+    if a.out.exists():  # sections added by other benchmarks (bench_dae.py) stay
+        old = a.out.read_text()
+        i = old.find(KEPT_FROM)
+        kept = old[i:] if i >= 0 else ""
+    a.out.write_text("\n".join(lines) + ("\n" + kept if kept else ""))
     print(a.out.read_text())
 
 
