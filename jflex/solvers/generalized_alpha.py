@@ -9,10 +9,11 @@ with q = q_n + h q_dot_n + h^2 ((1/2 - beta) a_n + beta a_{n+1}),
 q_dot = q_dot_n + h ((1 - gamma) a_n + gamma a_{n+1}) and the acceleration-like variable
 (1 - alpha_m) a_{n+1} + alpha_m a_n = (1 - alpha_f) q_ddot_{n+1} + alpha_f q_ddot_n. The
 constraint rows are scaled by 1/(beta h^2) so that the Newton matrix stays well conditioned
-as h -> 0 (Bottasso, Bauchau & Cardona 2007). Newton is a full Newton (Jacobian by
-``jax.jacfwd``, LU) run without gradients; one extra differentiable Newton step at the root
-gives the implicit-function-theorem derivative, so ``jax.grad`` and ``jax.jacfwd`` work
-through every step. (optimistix's Newton was tried first: its Hairer-style divergence
+as h -> 0 (Bottasso, Bauchau & Cardona 2007). Newton reuses its iteration matrix (a
+forward-difference Jacobian, built one column per residual evaluation so that the compiled
+loop holds one copy of the residual) while it contracts well, and runs without
+gradients; the implicit-function theorem with the exact Jacobian (``jax.jacfwd``) at the
+root gives the derivative, so ``jax.grad`` and ``jax.jacfwd`` work through every step. (optimistix's Newton was tried first: its Hairer-style divergence
 test rejected converging iterations after the slider-crank's torque cut-off.) The time loop
 is ``equinox.internal.while_loop`` (checkpointed: reverse-mode differentiable).
 
@@ -125,31 +126,76 @@ def _residual(x, p, method: GeneralizedAlpha):
     return jnp.concatenate([r1 + vjp(lam)[0], C / (beta * h**2)])
 
 
+def _fd_steps(x):
+    """Forward-difference steps of the iteration matrix, relative to |x|. The residual is
+    nearly linear in x (q depends on q_ddot only through beta h^2), so truncation is
+    negligible even for this large a step, while the round-off of the constraint rows,
+    amplified by their 1/(beta h^2) scaling, shrinks with it: the columns are accurate to
+    ~1e-7 relative at h = 1e-2 (tested), ample for a matrix that Newton reuses while stale."""
+    return 1e-5 * (1.0 + jnp.abs(x))
+
+
 @eqx.filter_custom_jvp
 def _root(x0, J0inv, p, method):
     """Solve _residual(x, p) = 0 from x0 by Newton with the iteration matrix J0inv reused
-    while it contracts well (refreshed otherwise). Returns (x, Jinv, converged)."""
+    while it contracts well (refreshed otherwise). Returns (x, Jinv, converged).
+
+    Every iteration evaluates the residual once, at one point: the Newton iterate, or,
+    while the matrix is refreshed, the iterate moved along one coordinate (one column of
+    a forward-difference Jacobian per iteration). The compiled loop thus holds a single
+    copy of the residual, which keeps compile time small; a refresh costs N + 1
+    evaluations, and Newton reuses the matrix over many steps."""
     F = lambda x_: _residual(x_, p, method)
+    N = x0.shape[0]
+    eye = jnp.eye(N, dtype=x0.dtype)
 
     def cond(c):
-        x, Jinv, k, size_prev, done, refresh = c
-        return (~done) & (k < method.newton_max_steps)
+        return (~c["done"]) & (c["k"] < method.newton_max_steps)
 
     def body(c):
-        x, Jinv, k, size_prev, done, refresh = c
-        Jinv = jax.lax.cond(refresh, lambda: jnp.linalg.inv(jax.jacfwd(F)(x)), lambda: Jinv)
-        dx = Jinv @ F(x)
-        x = x - dx
-        size = jnp.max(jnp.abs(dx) / (method.newton_atol + method.newton_rtol * jnp.abs(x)))
-        done = (size < 1.0) | ~jnp.isfinite(size)
+        x, col = c["x"], c["col"]
+        building = col >= 0
+        ci = jnp.maximum(col, 0)
+        step = _fd_steps(x)[ci]
+        Fp = F(x + jnp.where(building, step, 0.0) * eye[ci])
+        J = jnp.where(building, c["J"].at[:, ci].set((Fp - c["F0"]) / step), c["J"])
+        finished = building & (col == N - 1)
+        start = (~building) & c["refresh"]
+        Jinv = jax.lax.cond(finished, lambda: jnp.linalg.inv(J), lambda: c["Jinv"])
+        # a Newton update: with F at the iterate (kept while the columns were built)
+        update = finished | ~(building | c["refresh"])
+        dx = Jinv @ jnp.where(finished, c["F0"], Fp)
+        x_new = x - dx
+        size = jnp.max(jnp.abs(dx) / (method.newton_atol + method.newton_rtol * jnp.abs(x_new)))
+        done = update & ((size < 1.0) | ~jnp.isfinite(size))
         # a stale matrix that contracts slowly (or diverges) is refreshed
-        refresh = (size > 0.25 * size_prev) & ~done
-        return x, Jinv, k + 1, size, done, refresh
+        refresh = jnp.where(update, (size > 0.25 * c["size_prev"]) & ~done, c["refresh"] & ~start)
+        return dict(
+            x=jnp.where(update, x_new, x),
+            Jinv=Jinv,
+            J=J,
+            F0=jnp.where(start, Fp, c["F0"]),
+            col=jnp.where(start, 0, jnp.where(building & ~finished, col + 1, -1)),
+            k=c["k"] + update.astype(c["k"].dtype),
+            size_prev=jnp.where(update, size, c["size_prev"]),
+            done=done,
+            refresh=refresh,
+        )
 
-    big = jnp.asarray(jnp.inf, dtype=x0.dtype)
-    init = (x0, J0inv, 0, big, False, ~jnp.all(jnp.isfinite(J0inv)))
-    x, Jinv, _, _, done, _ = jax.lax.while_loop(cond, body, init)
-    return x, Jinv, done & jnp.all(jnp.isfinite(x))
+    init = dict(
+        x=x0,
+        Jinv=J0inv,
+        J=jnp.zeros((N, N), dtype=x0.dtype),
+        F0=jnp.zeros(N, dtype=x0.dtype),
+        col=jnp.asarray(-1),
+        k=jnp.asarray(0),
+        size_prev=jnp.asarray(jnp.inf, dtype=x0.dtype),
+        done=jnp.asarray(False),
+        refresh=~jnp.all(jnp.isfinite(J0inv)),
+    )
+    out = jax.lax.while_loop(cond, body, init)
+    x = out["x"]
+    return x, out["Jinv"], out["done"] & jnp.all(jnp.isfinite(x))
 
 
 @_root.def_jvp
@@ -192,12 +238,21 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
     stops = jnp.concatenate([ts, bounds])
     interior = bounds[1:-1]
 
+    # Open trees get their consistent accelerations (at the start and after a driver jump)
+    # from the step's own Newton solve with h = 0, where the residual is M q'' - Q: the
+    # compiled loop keeps a single copy of the equations of motion. Closed loops solve
+    # the index-1 equations instead (the index-3 rows are singular at h = 0).
+    open_tree = model.n_constraints == 0
+
     def consistent(q, qd, t):
         qdd, lam = constraints.constrained_accelerations(model, q, qd, t)
         return qdd, lam
 
     q0, qd0 = y0[:n], y0[n:]
-    qdd0, lam0 = consistent(q0, qd0, t0)
+    if open_tree:
+        qdd0, lam0 = jnp.zeros(n, dtype=y0.dtype), jnp.zeros(0, dtype=y0.dtype)
+    else:
+        qdd0, lam0 = consistent(q0, qd0, t0)
     y_init = jnp.concatenate([q0, qd0])
     ys0 = jnp.where((ts <= t0 + eps)[:, None], y_init[None, :], jnp.inf)
     izero = jnp.zeros((), dtype=jnp.int64 if jax.config.jax_enable_x64 else jnp.int32)
@@ -205,6 +260,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
     carry0 = dict(
         t=t0,
         h=jnp.asarray(method.dt, dtype=y0.dtype),
+        h_last=jnp.asarray(method.dt, dtype=y0.dtype),  # the step of the last solve
         state=(q0, qd0, qdd0, qdd0, lam0),
         Jinv=jnp.full((n + model.n_constraints,) * 2, jnp.nan, dtype=y0.dtype),
         ys=ys0,
@@ -212,6 +268,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         steps=izero,
         accepted=izero,
         rejected=izero,
+        init=jnp.asarray(open_tree),
     )
 
     def cond(c):
@@ -223,8 +280,11 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         gap = nxt - t
         h_eff = jnp.where(gap <= h * (1.0 + 1e-6), gap, jnp.where(gap < 2.0 * h, 0.5 * gap, h))
         t1 = jnp.where(h_eff == gap, nxt, t + h_eff)
+        init = c["init"]  # an h = 0 solve for the consistent accelerations at t
+        h_eff, t1 = jnp.where(init, 0.0, h_eff), jnp.where(init, t, t1)
         new, Jinv, ok = _newton_step(model, method, c["state"], c["Jinv"], h_eff, t1)
         q, qd, qdd, a, lam = new
+        a = jnp.where(init, qdd, a)
         if method.adaptive:
             err_q = h_eff**2 * jnp.abs(beta - 1.0 / 6.0) * (a - c["state"][3])
             scale = method.atol + method.rtol * jnp.abs(q)
@@ -245,14 +305,15 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         # driver jump at t1: impulsive restart, then consistent accelerations
         at_jump = jnp.any(jnp.abs(interior - t1) <= eps) if interior.size else jnp.asarray(False)
         y_new = jnp.concatenate([q, qd])
+        at_jump = at_jump & ~init
         if interior.size:
-            y_jump = _momentum_jump(model, y_new, t1)
-            qj, qdj = y_jump[:n], y_jump[n:]
-            qddj, lamj = consistent(qj, qdj, t1)
-            q, qd = jnp.where(at_jump, qj, q), jnp.where(at_jump, qdj, qd)
-            qdd = jnp.where(at_jump, qddj, qdd)
-            a = jnp.where(at_jump, qddj, a)
-            lam = jnp.where(at_jump, lamj, lam)
+            y_jump = jax.lax.cond(at_jump, lambda: _momentum_jump(model, y_new, t1), lambda: y_new)
+            q, qd = y_jump[:n], y_jump[n:]
+            if not open_tree:  # open trees: the next iteration's h = 0 solve
+                qddj, lamj = jax.lax.cond(
+                    at_jump, lambda: consistent(q, qd, t1), lambda: (qdd, lam)
+                )
+                qdd, a, lam = qddj, jnp.where(at_jump, qddj, a), lamj
             y_new = jnp.concatenate([q, qd])
         code = jnp.where(collapsed, failed_code, success)
         mon = monitors(q, y_new)
@@ -267,16 +328,21 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
             (q, qd, qdd, a, lam),
             c["state"],
         )
+        counted = (~init).astype(izero.dtype)
         return dict(
             t=jnp.where(accept, t1, t),
             h=h_next,
+            init=open_tree & accept & at_jump,
             state=state,
             # a changed step size or a restart makes the matrix stale: refresh it then
-            Jinv=jnp.where(ok & (jnp.abs(h_eff / h - 1.0) < 0.5) & ~at_jump, Jinv, jnp.nan),
+            Jinv=jnp.where(
+                ok & (jnp.abs(h_eff / c["h_last"] - 1.0) < 0.5) & ~at_jump, Jinv, jnp.nan
+            ),
+            h_last=jnp.where(accept, h_eff, c["h_last"]),
             ys=ys,
             result=code.astype(jnp.int32),
-            steps=c["steps"] + 1,
-            accepted=c["accepted"] + accept.astype(izero.dtype),
+            steps=c["steps"] + counted,
+            accepted=c["accepted"] + (accept & ~init).astype(izero.dtype),
             rejected=c["rejected"] + (~accept).astype(izero.dtype),
         )
 

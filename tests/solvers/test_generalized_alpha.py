@@ -113,3 +113,34 @@ def test_gradient_through_generalized_alpha_matches_finite_differences(model, y0
     eps = 1e-5
     fd = (crank_angle(1.0 + eps) - crank_angle(1.0 - eps)) / (2 * eps)
     assert abs(float(g - fd)) < 1e-6 * abs(float(fd)), (g, fd)
+
+
+def test_newton_root_matches_exact_newton(model, y0):
+    """One step's Newton solve (forward-difference iteration matrix, built one column per
+    residual evaluation) reaches the root that Newton with the exact Jacobian (jax.jacfwd)
+    finds, to its tolerance (corrections below 1e-8 (1 + |x|)); the matrix it returns is
+    the inverse Jacobian at the start (where it was built) to the difference error, and,
+    started from it at the root,
+    Newton stops after one correction at the same root."""
+    from jflex.solvers import generalized_alpha as ga
+
+    method = GA(dt=1e-2)
+    q, qd = y0
+    qdd, lam = constraints.constrained_accelerations(model, q, qd, 0.0)
+    h = jnp.asarray(1e-2)
+    p = (model, (q, qd, qdd, qdd, lam), h, h)
+    F = lambda x: ga._residual(x, p, method)
+    exact = jnp.concatenate([qdd, lam])
+    for _ in range(10):
+        exact = exact - jnp.linalg.solve(jax.jacfwd(F)(exact), F(exact))
+    assert float(jnp.max(jnp.abs(F(exact)))) < 1e-9
+    x0 = jnp.concatenate([qdd, lam])
+    x, Jinv, ok = ga._root(x0, jnp.full((x0.size,) * 2, jnp.nan), p, method)
+    assert bool(ok)
+    np.testing.assert_allclose(x, exact, rtol=1e-7, atol=1e-7)
+    J0 = jax.jacfwd(F)(x0)
+    # forward differences: round-off of the 1/(beta h^2)-scaled constraint rows, ~1e-7
+    assert float(jnp.linalg.norm(jnp.linalg.inv(Jinv) - J0) / jnp.linalg.norm(J0)) < 1e-6
+    x2, _, ok2 = ga._root(x, Jinv, p, method)
+    assert bool(ok2)
+    np.testing.assert_allclose(x2, exact, rtol=1e-7, atol=1e-7)
