@@ -91,9 +91,10 @@ def with_params(model, prm):
     return eqx.tree_at(lambda m: m.joints[0].driver.omega_s, model, prm["omega_s"])
 
 
-def make_solver(kind, dt):
+def make_solver(kind, dt, loop="checkpointed"):
+    """`loop` "lax" for forward-mode derivatives of generalized-alpha."""
     if kind == "generalized-alpha":
-        return jflex.solvers.GeneralizedAlpha(dt=dt)
+        return jflex.solvers.GeneralizedAlpha(dt=dt, loop=loop)
     return jflex.solvers.Implicit()  # Kvaerno5, rtol 1e-6
 
 
@@ -361,9 +362,7 @@ def main(argv=None):
         vref = jnp.asarray(v_ref)
         # reverse mode needs the checkpointed loop, forward mode the plain one
         rev_solver = solver
-        fwd_solver = (
-            eqx.tree_at(lambda s: s.loop, solver, "lax") if a.solver != "implicit" else solver
-        )
+        fwd_solver = make_solver(a.solver, a.dt, loop="lax")
         loss_with = lambda s: lambda prm: jnp.mean((tip_history(model, prm, ts, s) - vref) ** 2)
         scale = {k: jnp.asarray(v) for k, v in defaults.items()}
         # gradients w.r.t. relative changes, so that the four entries are comparable

@@ -27,7 +27,7 @@ def _run(args, **extra_env):
     env = {**os.environ, "PYTHONPATH": str(HERE.parent), **extra_env}
     r = subprocess.run([sys.executable, *args], env=env, capture_output=True, text=True)
     if r.returncode:
-        raise SystemExit(f"{args[0]} failed:\n{r.stderr[-4000:]}")
+        raise SystemExit(f"{args[0]} failed:\n{r.stdout}\n{r.stderr[-4000:]}")
     return r.stdout
 
 
