@@ -175,7 +175,14 @@ def main():
                 "Spatial manipulator whole job, 2 el.",
                 "MapleSim < 10 s, ADAMS 156 s",
                 f"{m['no_cache']:.1f} s fresh, {m['cache_warm']:.1f} s with warm cache "
-                f"(peak |d| {m['peak']:.4f} m, reference 0.6983 m)",
+                f"(peak \\|d\\| {m['peak']:.4f} m, reference 0.6983 m)",
+            )
+        )
+        rows.append(
+            (
+                "Spatial manipulator vs Exudyn at matched accuracy",
+                "",
+                "not measured: benchmarks/exudyn_models.py has no manipulator model yet",
             )
         )
     parts = {
