@@ -98,8 +98,8 @@ def _add_solver_options(r) -> None:
         "--solver",
         choices=("implicit", "explicit", "generalized-alpha"),
         default=None,
-        help="integrator (default: the example's; generalized-alpha for the slider-crank, "
-        "implicit Kvaerno5 otherwise)",
+        help="integrator (default: the example's; generalized-alpha for the slider-crank and "
+        "the spatial manipulator, implicit Kvaerno5 otherwise)",
     )
     r.add_argument(
         "--method",
