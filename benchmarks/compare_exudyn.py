@@ -42,6 +42,7 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+import diffrax  # noqa: E402
 import equinox as eqx  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -98,9 +99,12 @@ def make_solver(kind, dt, loop="checkpointed"):
     return jflex.solvers.Implicit()  # Kvaerno5, rtol 1e-6
 
 
-def tip_history(model, params, ts, solver):
-    """Tip transverse deflection [m] at `ts` of the spin-up `model` with `params`."""
-    sol = jflex.simulate(with_params(model, params), T1, ts=ts, throw=False, solver=solver)
+def tip_history(model, params, ts, solver, adjoint=None):
+    """Tip transverse deflection [m] at `ts` of the spin-up `model` with `params` (`adjoint`:
+    diffrax's, for the implicit route; generalized-alpha needs none)."""
+    sol = jflex.simulate(
+        with_params(model, params), T1, ts=ts, throw=False, solver=solver, adjoint=adjoint
+    )
     return sol.tip_deflection("beam")[:, 1]
 
 
@@ -360,23 +364,25 @@ def main(argv=None):
     save()
     if "grad" not in a.skip:
         vref = jnp.asarray(v_ref)
-        # reverse mode needs the checkpointed loop, forward mode the plain one
-        rev_solver = solver
+        # reverse mode needs the checkpointed loop (or adjoint), forward mode the plain one
         fwd_solver = make_solver(a.solver, a.dt, loop="lax")
-        loss_with = lambda s: lambda prm: jnp.mean((tip_history(model, prm, ts, s) - vref) ** 2)
+        fwd_adjoint = diffrax.ForwardMode() if a.solver == "implicit" else None
+        loss_with = lambda s, adj=None: (
+            lambda prm: jnp.mean((tip_history(model, prm, ts, s, adj) - vref) ** 2)
+        )
         scale = {k: jnp.asarray(v) for k, v in defaults.items()}
         # gradients w.r.t. relative changes, so that the four entries are comparable
-        rel_with = lambda s: (
-            lambda z: loss_with(s)({k: scale[k] * (1.0 + z[i]) for i, k in enumerate(scale)})
+        rel_with = lambda s, adj=None: (
+            lambda z: loss_with(s, adj)({k: scale[k] * (1.0 + z[i]) for i, k in enumerate(scale)})
         )
-        fl = jax.jit(rel_with(rev_solver))
+        fl = jax.jit(rel_with(solver))
         z = jnp.zeros(4)
         timed(fl, z)
         lw, lc = median_times(fl, z, repeats=a.repeats)
         R["grad"] = dict(loss_wall=lw, loss_cpu=lc)
         for mode, fg in (
-            ("grad", jax.jit(jax.grad(rel_with(rev_solver)))),
-            ("jacfwd", jax.jit(jax.jacfwd(rel_with(fwd_solver)))),
+            ("grad", jax.jit(jax.grad(rel_with(solver)))),
+            ("jacfwd", jax.jit(jax.jacfwd(rel_with(fwd_solver, fwd_adjoint)))),
         ):
             g, gfirst, _ = timed(fg, z)
             gw, gc = median_times(fg, z, repeats=a.repeats)

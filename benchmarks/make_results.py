@@ -97,7 +97,7 @@ def main():
         )
     if "jflex_run" in R and "exudyn_run" in R:
         j, e, em = R["jflex_run"], R["exudyn_run"], R.get("exudyn_matched")
-        solver = R.get("solver", "Kvaerno5 rtol 1e-6")
+        solver = R["solver"]
         cmp = lambda x: (
             f"{j['wall']:.3f} s vs {x['wall']:.3f} s: {j['wall'] / x['wall']:.3f}x wall, "
             f"{j['cpu'] / x['cpu']:.3f}x cpu"
@@ -119,20 +119,17 @@ def main():
                     cmp(em),
                 )
             )
-        extra = ""
-        if "discretisation_err" in j:
-            extra = (
-                f"; against converged jflex {j['discretisation_err']:.2e} m; converged jflex "
-                f"against the reference {j['converged_err']:.2e} m (FFR model error)"
-            )
+        extra = (
+            f"; against converged jflex {j['discretisation_err']:.2e} m; converged jflex "
+            f"against the reference {j['converged_err']:.2e} m (FFR model error)"
+        )
         rows.append(
             (
                 "Accuracy, max abs error vs spinup_flexible.csv",
                 "1e-3 m",
                 f"jflex {j['max_err']:.2e} m{extra}; Exudyn "
                 + ", ".join(
-                    f"{r['elements']}:{r['steps']} {r['max_err']:.1e} m"
-                    for r in R.get("exudyn_runs", [e])
+                    f"{r['elements']}:{r['steps']} {r['max_err']:.1e} m" for r in R["exudyn_runs"]
                 ),
             )
         )
@@ -158,14 +155,6 @@ def main():
                         "<= 5x",
                         f"{g[mode]['wall']:.3f} s vs {g['loss_wall']:.3f} s: "
                         f"{g[mode]['ratio']:.2f}x",
-                    )
-                )
-            elif mode == "grad" and "grad_wall" in g:  # older result files
-                rows.append(
-                    (
-                        "jax.grad (4 parameters) vs forward",
-                        "<= 5x",
-                        f"{g['grad_wall']:.3f} s vs {g['loss_wall']:.3f} s: {g['ratio']:.2f}x",
                     )
                 )
     if "manipulator" in R:

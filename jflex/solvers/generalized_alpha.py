@@ -11,10 +11,11 @@ q_dot = q_dot_n + h ((1 - gamma) a_n + gamma a_{n+1}) and the acceleration-like 
 constraint rows are scaled by 1/(beta h^2) so that the Newton matrix stays well conditioned
 as h -> 0 (Bottasso, Bauchau & Cardona 2007). Newton reuses its iteration matrix (a
 forward-difference Jacobian, built one column per residual evaluation so that the compiled
-loop holds one copy of the residual) while it contracts well, and runs without
-gradients; the implicit-function theorem with the exact Jacobian (``jax.jacfwd``) at the
-root gives the derivative, so ``jax.grad`` and ``jax.jacfwd`` work through every step. (optimistix's Newton was tried first: its Hairer-style divergence
-test rejected converging iterations after the slider-crank's torque cut-off.) The time loop
+loop holds one copy of the residual) while it contracts well, and runs without gradients;
+the implicit-function theorem with the exact Jacobian (``jax.jacfwd``) at the root gives
+the derivative, so ``jax.grad`` and ``jax.jacfwd`` work through every step. (optimistix's
+Newton was tried first: its Hairer-style divergence test rejected converging iterations
+after the slider-crank's torque cut-off.) The time loop
 is ``equinox.internal.while_loop`` (checkpointed: reverse-mode differentiable).
 
 The method is second-order accurate; the spectral radius at infinite frequency `rho_inf`
