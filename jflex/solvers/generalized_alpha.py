@@ -25,6 +25,8 @@ linear systems; 0.8: the usual choice for stiff flexible models).
 
 from __future__ import annotations
 
+import math
+
 import equinox as eqx
 import equinox.internal as eqxi
 import jax
@@ -32,6 +34,12 @@ import jax.numpy as jnp
 
 from .._results import RESULTS
 from ..mbs import assemble, constraints
+
+# memory for the reverse-mode checkpoints of one run: at N = 18 unknowns (3 beam elements)
+# a state is ~4 kB, so every step of a few-thousand-step run is kept and the backward pass
+# recomputes none (jax.grad of a 2000-step run: 4.4 -> 3.9 s); at N = 300 (50 elements,
+# ~0.75 MB a state) equinox's ~sqrt(2 max_steps) rule (446 for 100 000 steps) is larger.
+_CHECKPOINT_BYTES = 16 * 2**20
 
 
 def _array(x):
@@ -52,6 +60,11 @@ class GeneralizedAlpha(eqx.Module):
       an h-dependent round-off floor through the 1/(beta h^2) scaling, so it is not tested).
     - `loop`: "checkpointed" (reverse-mode differentiable, default) or "lax"
       (forward-mode differentiable, e.g. `jax.jacfwd`).
+    - `extrapolate`: start Newton from (q_ddot, lambda) extrapolated linearly from the last
+      two steps (True) or from the last step's.
+    - `checkpoints`: reverse mode: how many step states the checkpointed loop keeps (more
+      recompute fewer steps and take more memory). None: enough for every step within
+      `_CHECKPOINT_BYTES` (16 MB) of states, and at least equinox's ~sqrt(2 max_steps).
 
     Every step ends exactly on the save times and on the driver jumps. The float settings
     are traced values: changing `dt` or `rho_inf` does not recompile.
@@ -68,6 +81,8 @@ class GeneralizedAlpha(eqx.Module):
     newton_atol: float = eqx.field(default=1e-8, converter=_array)
     newton_max_steps: int = eqx.field(static=True, default=25)
     loop: str = eqx.field(static=True, default="checkpointed")
+    checkpoints: int | None = eqx.field(static=True, default=None)
+    extrapolate: bool = eqx.field(static=True, default=True)
 
     def __check_init__(self):
         try:
@@ -78,6 +93,10 @@ class GeneralizedAlpha(eqx.Module):
             raise ValueError(f"GeneralizedAlpha: rho_inf must be in [0, 1], got {rho}")
         if not dt > 0.0:
             raise ValueError(f"GeneralizedAlpha: dt must be positive, got {dt}")
+        if self.checkpoints is not None and not int(self.checkpoints) >= 1:
+            raise ValueError(
+                f"GeneralizedAlpha: checkpoints must be a positive int, got {self.checkpoints}"
+            )
         if self.loop not in ("checkpointed", "lax"):
             raise ValueError(
                 f"GeneralizedAlpha: loop must be 'checkpointed' or 'lax', got {self.loop!r}"
@@ -91,6 +110,15 @@ class GeneralizedAlpha(eqx.Module):
             return f"generalized-alpha rho_inf {float(self.rho_inf):g}, {mode}"
         except (TypeError, jax.errors.ConcretizationTypeError):
             return "generalized-alpha"
+
+    def checkpoints_for(self, max_steps: int, state) -> int:
+        """The checkpoints of a reverse-mode run of at most `max_steps` steps, whose loop
+        state (without the saved trajectory) is the pytree `state`."""
+        if self.checkpoints is not None:
+            return min(int(self.checkpoints), max_steps)
+        nbytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(state))
+        sqrt_rule = math.floor(-1.5 + math.sqrt(2 * max_steps + 0.25)) + 1
+        return max(1, min(max_steps, max(sqrt_rule, _CHECKPOINT_BYTES // max(nbytes, 1))))
 
     def coefficients(self) -> tuple[float, float, float, float]:
         """(alpha_m, alpha_f, gamma, beta) of Chung & Hulbert for `rho_inf`."""
@@ -136,10 +164,10 @@ def _fd_steps(x):
     return 1e-5 * (1.0 + jnp.abs(x))
 
 
-@eqx.filter_custom_jvp
-def _root(x0, J0inv, p, method):
+def _newton(x0, J0inv, p, method):
     """Solve _residual(x, p) = 0 from x0 by Newton with the iteration matrix J0inv reused
-    while it contracts well (refreshed otherwise). Returns (x, Jinv, converged).
+    while it contracts well (refreshed otherwise). Returns (x, Jinv, converged,
+    residual evaluations).
 
     Every iteration evaluates the residual once, at one point: the Newton iterate, or,
     while the matrix is refreshed, the iterate moved along one coordinate (one column of
@@ -168,7 +196,12 @@ def _root(x0, J0inv, p, method):
         dx = Jinv @ jnp.where(finished, c["F0"], Fp)
         x_new = x - dx
         size = jnp.max(jnp.abs(dx) / (method.newton_atol + method.newton_rtol * jnp.abs(x_new)))
-        done = update & ((size < 1.0) | ~jnp.isfinite(size))
+        # converged: the correction is below the tolerance, or, contracting linearly at
+        # the rate of the last two corrections (same matrix), the error it leaves is
+        rate = size / c["size_prev"]
+        left = size * rate / jnp.where(rate < 1.0, 1.0 - rate, 1.0)
+        by_rate = jnp.isfinite(c["size_prev"]) & (rate < 1.0) & (left < 1.0)
+        done = update & ((size < 1.0) | by_rate | ~jnp.isfinite(size))
         # a stale matrix that contracts slowly (or diverges) is refreshed
         refresh = jnp.where(update, (size > 0.25 * c["size_prev"]) & ~done, c["refresh"] & ~start)
         return dict(
@@ -178,7 +211,8 @@ def _root(x0, J0inv, p, method):
             F0=jnp.where(start, Fp, c["F0"]),
             col=jnp.where(start, 0, jnp.where(building & ~finished, col + 1, -1)),
             k=c["k"] + update.astype(c["k"].dtype),
-            size_prev=jnp.where(update, size, c["size_prev"]),
+            evals=c["evals"] + 1,
+            size_prev=jnp.where(start, jnp.inf, jnp.where(update, size, c["size_prev"])),
             done=done,
             refresh=refresh,
         )
@@ -190,37 +224,80 @@ def _root(x0, J0inv, p, method):
         F0=jnp.zeros(N, dtype=x0.dtype),
         col=jnp.asarray(-1),
         k=jnp.asarray(0),
+        evals=jnp.asarray(0),
         size_prev=jnp.asarray(jnp.inf, dtype=x0.dtype),
         done=jnp.asarray(False),
         refresh=~jnp.all(jnp.isfinite(J0inv)),
     )
     out = jax.lax.while_loop(cond, body, init)
     x = out["x"]
-    return x, out["Jinv"], out["done"] & jnp.all(jnp.isfinite(x))
+    return x, out["Jinv"], out["done"] & jnp.all(jnp.isfinite(x)), out["evals"]
 
 
-@_root.def_jvp
-def _root_jvp(primals, tangents):
-    """Implicit-function theorem with the exact Jacobian at the root:
-    dx = -J(x)^-1 dF/dp dp."""
+# The root's derivative is that of the implicit-function theorem with the exact Jacobian J
+# at the root, dx = -J^-1 dF/dp dp, never that of the Newton iterations. Forward mode (the
+# "lax" loop) gets it as a custom JVP; reverse mode (the checkpointed loop) as a custom
+# VJP, p_bar = -(dF/dp)^T J^-T x_bar: the backward pass then neither repeats Newton nor
+# linearises and transposes a JVP (jax.grad through a 2000-step run: 5.8 -> 4.4 s).
+
+
+@eqx.filter_custom_jvp
+def _root_jvp(x0, J0inv, p, method):
+    return _newton(x0, J0inv, p, method)
+
+
+@_root_jvp.def_jvp
+def _root_jvp_rule(primals, tangents):
     x0, J0inv, p, method = primals
     _, _, dp, dmethod = tangents
-    x, Jinv, ok = _root(x0, J0inv, p, method)
+    x, Jinv, ok, k = _newton(x0, J0inv, p, method)
     J = jax.jacfwd(lambda x_: _residual(x_, p, method))(x)
     _, dF = eqx.filter_jvp(lambda p_, m_: _residual(x, p_, m_), (p, method), (dp, dmethod))
     dx = -jnp.linalg.solve(J, dF)
-    return (x, Jinv, ok), (dx, jnp.zeros_like(Jinv), None)
+    return (x, Jinv, ok, k), (dx, jnp.zeros_like(Jinv), None, None)
 
 
-def _newton_step(model, method: GeneralizedAlpha, state_n, Jinv, h, t1):
-    """One step from (q, qd, qdd, a, lam) at t_n to t1 = t_n + h: returns the new tuple,
-    the iteration matrix to reuse, and whether Newton converged."""
+@eqx.filter_custom_vjp
+def _root_vjp(p_method, x0, J0inv):
+    return _newton(x0, J0inv, *p_method)
+
+
+@_root_vjp.def_fwd
+def _root_vjp_fwd(perturbed, p_method, x0, J0inv):
+    out = _newton(x0, J0inv, *p_method)
+    return out, out[0]
+
+
+@_root_vjp.def_bwd
+def _root_vjp_bwd(x, grad_obj, perturbed, p_method, x0, J0inv):
+    x_bar = grad_obj[0]
+    if x_bar is None:
+        return jax.tree.map(lambda _: None, p_method)
+    J = jax.jacfwd(lambda x_: _residual(x_, *p_method))(x)
+    w = jnp.linalg.solve(J.T, x_bar)
+    diff, static = eqx.partition(p_method, perturbed)
+    _, vjp = jax.vjp(lambda d: _residual(x, *eqx.combine(d, static)), diff)
+    return jax.tree.map(lambda g: -g, vjp(w)[0])
+
+
+def _root(x0, J0inv, p, method):
+    """(x, Jinv, converged, residual evaluations) of `_newton`, differentiable by the implicit-function theorem
+    in the mode that `method.loop` allows."""
+    if method.loop == "lax":
+        return _root_jvp(x0, J0inv, p, method)
+    # the root does not depend on the initial guess: no derivative flows through x0
+    return _root_vjp((p, method), jax.lax.stop_gradient(x0), J0inv)
+
+
+def _newton_step(model, method: GeneralizedAlpha, state_n, Jinv, h, t1, x0):
+    """One step from (q, qd, qdd, a, lam) at t_n to t1 = t_n + h, Newton starting from the
+    guess x0 of (q_ddot, lambda) at t1: returns the new tuple, the iteration matrix to
+    reuse, whether Newton converged and how many residuals it evaluated."""
     n = model.n_coords
-    x0 = jnp.concatenate([state_n[2], state_n[4]])
-    x, Jinv, ok = _root(x0, jax.lax.stop_gradient(Jinv), (model, state_n, h, t1), method)
+    x, Jinv, ok, k = _root(x0, jax.lax.stop_gradient(Jinv), (model, state_n, h, t1), method)
     qdd, lam = x[:n], x[n:]
     q, qd, a = _kinematics(method, qdd, state_n, h)
-    return (q, qd, qdd, a, lam), Jinv, ok
+    return (q, qd, qdd, a, lam), Jinv, ok, k
 
 
 def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monitors):
@@ -264,11 +341,13 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         h_last=jnp.asarray(method.dt, dtype=y0.dtype),  # the step of the last solve
         state=(q0, qd0, qdd0, qdd0, lam0),
         Jinv=jnp.full((n + model.n_constraints,) * 2, jnp.nan, dtype=y0.dtype),
+        x_rate=jnp.zeros(n + model.n_constraints, dtype=y0.dtype),
         ys=ys0,
         result=success,
         steps=izero,
         accepted=izero,
         rejected=izero,
+        evals=izero,
         init=jnp.asarray(open_tree),
     )
 
@@ -283,7 +362,10 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         t1 = jnp.where(h_eff == gap, nxt, t + h_eff)
         init = c["init"]  # an h = 0 solve for the consistent accelerations at t
         h_eff, t1 = jnp.where(init, 0.0, h_eff), jnp.where(init, t, t1)
-        new, Jinv, ok = _newton_step(model, method, c["state"], c["Jinv"], h_eff, t1)
+        # Newton starts from (q_ddot, lambda) extrapolated linearly from the last two steps
+        x_n = jnp.concatenate([c["state"][2], c["state"][4]])
+        x0 = x_n + h_eff * c["x_rate"]
+        new, Jinv, ok, evals = _newton_step(model, method, c["state"], c["Jinv"], h_eff, t1, x0)
         q, qd, qdd, a, lam = new
         a = jnp.where(init, qdd, a)
         if method.adaptive:
@@ -320,9 +402,13 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         mon = monitors(q, y_new)
         code = jnp.where(accept & (code == success), mon, code)
         keep = accept & (code == success)
-        # save at the times passed (steps end exactly on them)
-        hit = (ts > t + eps) & (ts <= t1 + eps) & keep
-        ys = jnp.where(hit[:, None], y_new[None, :], c["ys"])
+        # save at the next save time if this step reached it (steps end exactly on the
+        # save times, so a step passes at most one; repeated times are filled in below).
+        # `ys` is a write-only buffer of the loop: neither rewritten every step nor kept
+        # in the reverse-mode checkpoints.
+        i_save = jnp.minimum(jnp.searchsorted(ts, t + eps, side="right"), ts.shape[0] - 1)
+        hit = keep & (ts[i_save] > t + eps) & (ts[i_save] <= t1 + eps)
+        ys = c["ys"].at[i_save].set(y_new, pred=hit)
         take_state = accept  # a stopped run reports the state where it stopped
         state = jax.tree.map(
             lambda x_new, x_old: jnp.where(take_state, x_new, x_old),
@@ -330,6 +416,11 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
             c["state"],
         )
         counted = (~init).astype(izero.dtype)
+        # the rate of (q_ddot, lambda) over this step, for the next step's guess (none
+        # across an h = 0 solve, a jump or a rejected step)
+        x_new = jnp.concatenate([qdd, lam])
+        smooth = accept & ~init & ~at_jump & (h_eff > 0)
+        x_rate = jnp.where(smooth, (x_new - x_n) / jnp.where(smooth, h_eff, 1.0), 0.0)
         return dict(
             t=jnp.where(accept, t1, t),
             h=h_next,
@@ -340,6 +431,8 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
                 ok & (jnp.abs(h_eff / c["h_last"] - 1.0) < 0.5) & ~at_jump, Jinv, jnp.nan
             ),
             h_last=jnp.where(accept, h_eff, c["h_last"]),
+            x_rate=x_rate if method.extrapolate else c["x_rate"],
+            evals=c["evals"] + evals,
             ys=ys,
             result=code.astype(jnp.int32),
             steps=c["steps"] + counted,
@@ -347,7 +440,19 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
             rejected=c["rejected"] + (~accept).astype(izero.dtype),
         )
 
-    out = eqxi.while_loop(cond, body, carry0, max_steps=max_steps, kind=method.loop)
+    out = eqxi.while_loop(
+        cond,
+        body,
+        carry0,
+        max_steps=max_steps,
+        buffers=lambda c: c["ys"],
+        kind=method.loop,
+        checkpoints=None
+        if method.loop == "lax"
+        else method.checkpoints_for(max_steps, {k: v for k, v in carry0.items() if k != "ys"}),
+    )
+    # repeated save times (ts is sorted) take the state saved at the first of them
+    ys = out["ys"][jnp.searchsorted(ts, ts - eps, side="left")]
     result = jnp.where(
         (out["result"] == success) & (out["t"] < t_final - eps),
         RESULTS.max_steps_reached._value,
@@ -358,5 +463,6 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         "num_steps": out["steps"],
         "num_accepted_steps": out["accepted"],
         "num_rejected_steps": out["rejected"],
+        "num_residual_evaluations": out["evals"],
     }
-    return out["ys"], jnp.concatenate([q, qd]), result, out["t"], stats
+    return ys, jnp.concatenate([q, qd]), result, out["t"], stats

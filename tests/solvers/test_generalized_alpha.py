@@ -91,11 +91,11 @@ def test_newton_failure_is_reported_with_time(model, y0):
     """A step of 0.3 s is far too large for this motion: Newton fails; throw=False gives
     the code, throw=True the message with the time."""
     sol = jflex.simulate(
-        model, T1, y0=y0, ts=TS, solver=GA(dt=0.3, newton_max_steps=4), throw=False
+        model, T1, y0=y0, ts=TS, solver=GA(dt=0.3, newton_max_steps=3), throw=False
     )
     assert sol.result == jflex.RESULTS.newton_failed._value or not sol.ok
     with pytest.raises(jflex.SimulationError, match="failed at t = 0 s"):
-        jflex.simulate(model, T1, y0=y0, ts=TS, solver=GA(dt=0.3, newton_max_steps=4))
+        jflex.simulate(model, T1, y0=y0, ts=TS, solver=GA(dt=0.3, newton_max_steps=3))
 
 
 def test_gradient_through_generalized_alpha_matches_finite_differences(model, y0):
@@ -118,10 +118,10 @@ def test_gradient_through_generalized_alpha_matches_finite_differences(model, y0
 def test_newton_root_matches_exact_newton(model, y0):
     """One step's Newton solve (forward-difference iteration matrix, built one column per
     residual evaluation) reaches the root that Newton with the exact Jacobian (jax.jacfwd)
-    finds, to its tolerance (corrections below 1e-8 (1 + |x|)); the matrix it returns is
+    finds, to its tolerance (1e-8 (1 + |x|)); the matrix it returns is
     the inverse Jacobian at the start (where it was built) to the difference error, and,
     started from it at the root,
-    Newton stops after one correction at the same root."""
+    Newton stops after one residual evaluation at the same root."""
     from jflex.solvers import generalized_alpha as ga
 
     method = GA(dt=1e-2)
@@ -135,12 +135,28 @@ def test_newton_root_matches_exact_newton(model, y0):
         exact = exact - jnp.linalg.solve(jax.jacfwd(F)(exact), F(exact))
     assert float(jnp.max(jnp.abs(F(exact)))) < 1e-9
     x0 = jnp.concatenate([qdd, lam])
-    x, Jinv, ok = ga._root(x0, jnp.full((x0.size,) * 2, jnp.nan), p, method)
+    x, Jinv, ok, _ = ga._root(x0, jnp.full((x0.size,) * 2, jnp.nan), p, method)
     assert bool(ok)
     np.testing.assert_allclose(x, exact, rtol=1e-7, atol=1e-7)
     J0 = jax.jacfwd(F)(x0)
     # forward differences: round-off of the 1/(beta h^2)-scaled constraint rows, ~1e-7
     assert float(jnp.linalg.norm(jnp.linalg.inv(Jinv) - J0) / jnp.linalg.norm(J0)) < 1e-6
-    x2, _, ok2 = ga._root(x, Jinv, p, method)
-    assert bool(ok2)
+    x2, _, ok2, evals = ga._root(x, Jinv, p, method)
+    assert bool(ok2) and int(evals) == 1
     np.testing.assert_allclose(x2, exact, rtol=1e-7, atol=1e-7)
+
+
+def test_extrapolated_newton_guess_changes_results_only_within_tolerance():
+    """Newton's start extrapolated from the last two steps (the default), against the
+    last step's accelerations, on the flexible spin-up beam over 8 s (800 steps): the same
+    trajectory to the Newton tolerance (accelerations to 1e-8 (1 + |x|)) with fewer
+    residual evaluations (measured 2216 -> 1619: the spin-up itself needs about two a
+    step either way, the free vibration after it three without extrapolation)."""
+    model = jflex.examples.spin_up_beam(n_elements=1)
+    runs = {
+        ex: jflex.simulate(model, 8.0, n_save=81, solver=GA(dt=1e-2, extrapolate=ex))
+        for ex in (False, True)
+    }
+    np.testing.assert_allclose(runs[True].q, runs[False].q, rtol=0, atol=1e-7)
+    evals = {ex: int(r.stats["num_residual_evaluations"]) for ex, r in runs.items()}
+    assert evals[True] < 0.9 * evals[False], evals
