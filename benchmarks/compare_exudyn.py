@@ -15,12 +15,16 @@ transverse deflection over 0-20 s) and the ratios of the issue's targets:
   against a converged jflex run (10 elements, dt / 4: the discretisation error), against
   Exudyn's ``SolveDynamic`` (ANCF cable) for each of --exudyn-configs (elements:steps):
   the issue's 8:4000 and the cheapest one at least as accurate as jflex (matched accuracy);
-- a --batch ``jax.vmap`` over the final hub rate: time per variant against Exudyn's run;
+- a --batch ``jax.vmap`` over the final hub rate: time per variant against Exudyn's run,
+  on one XLA device and sharded over one device per core (``jflex.studies.sharded_map``;
+  this script sets ``--xla_force_host_platform_device_count`` to the core count);
 - ``jax.grad`` of a trajectory loss (mean squared tip error against the reference) with
   respect to 4 parameters (E, rho, I, omega_s) against one forward run of the same loss;
 - the spatial manipulator's whole job (build, static equilibrium, compile, run 3 s with
   1 ms generalized-alpha steps) with 2 elements, in fresh processes, against the paper's
-  MapleSim (< 10 s) and ADAMS (2.6 min).
+  MapleSim (< 10 s) and ADAMS (2.6 min), and against Exudyn's whole job (3D geometrically
+  exact beam, --exudyn-manipulator-configs) at matched accuracy against
+  ``spatial_manipulator.csv``.
 
 Wall times are medians, cpu the process CPU time (all threads) of the same calls: on a
 shared machine the wall time includes waiting for a core, cpu does not.
@@ -32,6 +36,12 @@ import os
 
 os.environ["JFLEX_NO_CACHE"] = "1"  # this process measures compilation itself
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# one XLA CPU device per core, for the sharded batch (single runs use the first device)
+if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "")
+        + f" --xla_force_host_platform_device_count={os.cpu_count() or 1}"
+    )
 
 import argparse  # noqa: E402
 import json  # noqa: E402
@@ -49,6 +59,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jflex  # noqa: E402
+import jflex.studies  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -153,7 +164,7 @@ def second_process_modeling(n, cache_dir, dt=None):
 
 # ------------------------------------------------------------------ manipulator
 _MANIPULATOR_JOB = """
-import time
+import sys, time
 t = time.perf_counter()
 import numpy as np
 import jflex
@@ -161,16 +172,62 @@ ex = jflex.examples.get_example("spatial-manipulator")
 m = ex.build(n_elements=2)
 y0 = ex.initial_state(m)
 ga = jflex.solvers.GeneralizedAlpha(dt=1e-3)
-sol = jflex.simulate(m, 3.0, ts=np.linspace(0, 3, 3001), y0=y0, solver=ga)
+ts = np.linspace(0, 3, 3001)
+sol = jflex.simulate(m, 3.0, ts=ts, y0=y0, solver=ga)
 out = ex.outputs(sol)
-d = np.asarray(out["tip_magnitude"])
-print(time.perf_counter() - t, float(d.max()))
+d = np.stack([np.asarray(out[k]) for k in ("tip_y_b", "tip_z_b", "tip_x_b_shortening")], 1)
+wall = time.perf_counter() - t
+np.savez(sys.argv[1], t=ts, d=d)
+print(wall)
 """
+
+_EXUDYN_MANIPULATOR_JOB = """
+import sys, time
+t = time.perf_counter()
+import numpy as np
+sys.path.insert(0, sys.argv[2])
+import exudyn_models
+ts, d, build_s, solve_s = exudyn_models.manipulator(int(sys.argv[3]), int(sys.argv[4]))
+wall = time.perf_counter() - t
+np.savez(sys.argv[1], t=ts, d=d)
+print(wall, build_s, solve_s)
+"""
+
+
+def manipulator_accuracy(t, d):
+    """Max |error| and RMS error [m] of the tip's (y_b, z_b) against
+    spatial_manipulator.csv, over both components, and the peak |d|."""
+    ref = np.genfromtxt(
+        jflex.examples.reference_dir() / "spatial_manipulator.csv", delimiter=",", names=True
+    )
+    err = np.stack(
+        [np.interp(ref["t"], t, d[:, j]) - ref[k] for j, k in enumerate(("tip_y_b", "tip_z_b"))]
+    )
+    return dict(
+        max_err=float(np.max(np.abs(err))),
+        rmse=float(np.sqrt(np.mean(err**2))),
+        peak=float(np.max(np.linalg.norm(d, axis=1))),
+    )
+
+
+def _run_job(script, env, *args):
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "out.npz"
+        r = subprocess.run(
+            [sys.executable, "-c", script, str(out), *map(str, args)],
+            env=env,
+            capture_output=True,
+            text=True,
+        )
+        if r.returncode:
+            raise RuntimeError(f"job failed:\n{r.stderr[-3000:]}")
+        z = np.load(out)
+        return [float(x) for x in r.stdout.split()[-3:]], z["t"], z["d"]
 
 
 def manipulator_job(cache_dir):
     """Whole job in fresh processes: no cache, then twice with a persistent cache (the
-    second loads the programs from disk). Returns wall times and the peak |d|."""
+    second loads the programs from disk). Returns wall times and the accuracy."""
     base = {k: v for k, v in os.environ.items() if not k.startswith("JFLEX_")}
     base["PYTHONPATH"] = str(ROOT)
     res = {}
@@ -179,17 +236,37 @@ def manipulator_job(cache_dir):
         ("cache_cold", {"JFLEX_CACHE_DIR": str(cache_dir)}),
         ("cache_warm", {"JFLEX_CACHE_DIR": str(cache_dir)}),
     ):
-        r = subprocess.run(
-            [sys.executable, "-c", _MANIPULATOR_JOB],
-            env={**base, **extra},
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        wall, peak = r.stdout.split()[-2:]
-        res[label] = float(wall)
-        res["peak"] = float(peak)
+        (wall, *_), t, d = _run_job(_MANIPULATOR_JOB, {**base, **extra})
+        res[label] = wall
+    res.update(manipulator_accuracy(t, d))
     return res
+
+
+def exudyn_manipulator_jobs(configs):
+    """Exudyn's manipulator (benchmarks/exudyn_models.py) as whole jobs in fresh processes
+    (import, build, static equilibrium, solve) for "elements:steps" configs."""
+    rows = []
+    for c in configs:
+        ne, ns = (int(x) for x in c.split(":"))
+        (wall, build_s, solve_s), t, d = _run_job(
+            _EXUDYN_MANIPULATOR_JOB, dict(os.environ), HERE, ne, ns
+        )
+        rows.append(
+            dict(
+                elements=ne,
+                steps=ns,
+                wall=wall,
+                build=build_s,
+                solve=solve_s,
+                **manipulator_accuracy(t, d),
+            )
+        )
+        print(
+            f"  exudyn manipulator {ne} el., {ns} steps: whole job {wall:.2f} s (build + "
+            f"static {build_s:.2f} s, solve {solve_s:.2f} s), max err {rows[-1]['max_err']:.2e}"
+            f" m, rmse {rows[-1]['rmse']:.2e} m"
+        )
+    return rows
 
 
 def main(argv=None):
@@ -209,6 +286,12 @@ def main(argv=None):
         nargs="*",
         default=["8:4000", "4:2000", "3:2000", "2:2000"],
         help="Exudyn runs as elements:steps (the first is the issue's yardstick)",
+    )
+    p.add_argument(
+        "--exudyn-manipulator-configs",
+        nargs="*",
+        default=["2:1500", "3:1500", "4:1500", "8:1500", "32:3000"],
+        help="Exudyn manipulator runs as elements:steps",
     )
     p.add_argument(
         "--skip",
@@ -350,15 +433,37 @@ def main(argv=None):
             f"{1e3 * bw / a.batch:.1f} ms per variant; all finite: {ok}; a member against "
             f"its single run: {dev:.1e} m"
         )
+        runs = [("vmap, 1 device", bw)]
+        if jax.device_count() > 1:
+            fs = lambda w: tip_history(model, {**params, "omega_s": w}, ts, solver)
+            vs, first_s, _ = timed(jflex.studies.sharded_map, fs, omegas)
+            sw, sc = median_times(
+                jflex.studies.sharded_map, fs, omegas, repeats=max(1, a.repeats - 1)
+            )
+            dev_s = float(np.max(np.abs(np.asarray(vs) - np.asarray(vb))))
+            R["batch_sharded"] = dict(
+                wall=sw,
+                cpu=sc,
+                per_variant=sw / a.batch,
+                first_call=first_s,
+                devices=jax.device_count(),
+                vs_vmap=dev_s,
+            )
+            print(
+                f"sharded over {jax.device_count()} CPU devices (one per core): {sw:.2f} s "
+                f"(cpu {sc:.2f} s), {1e3 * sw / a.batch:.1f} ms per variant; against the "
+                f"vmap batch: {dev_s:.1e} m"
+            )
+            runs.append((f"sharded, {jax.device_count()} devices", sw))
         if "exudyn_run" in R:
             for name, ex in (
                 ("the issue's", R["exudyn_run"]),
                 ("matched", R.get("exudyn_matched")),
             ):
-                if ex:
+                for how, w in runs if ex else ():
                     print(
-                        f"  ratio per variant / Exudyn solve ({name}): "
-                        f"{bw / a.batch / ex['wall']:.4f} (target <= 0.05)"
+                        f"  ratio per variant ({how}) / Exudyn solve ({name}): "
+                        f"{w / a.batch / ex['wall']:.4f} (target <= 0.05)"
                     )
 
     save()
@@ -404,8 +509,31 @@ def main(argv=None):
             f"\nSpatial manipulator, 2 elements, whole job (fresh process: import, build, "
             f"static equilibrium, compile, run 3 s): {mres['no_cache']:.1f} s without the "
             f"cache, {mres['cache_warm']:.1f} s with a warm cache; peak |d| "
-            f"{mres['peak']:.4f} m (reference 0.6983). Paper: MapleSim < 10 s, ADAMS 156 s"
+            f"{mres['peak']:.4f} m (reference 0.6983), tip (y_b, z_b) max err "
+            f"{mres['max_err']:.2e} m, rmse {mres['rmse']:.2e} m. Paper: MapleSim < 10 s, "
+            "ADAMS 156 s"
         )
+        try:
+            import exudyn  # noqa: F401
+
+            rows = exudyn_manipulator_jobs(a.exudyn_manipulator_configs)
+        except ImportError:
+            rows = None
+            print("  Exudyn is not installed (pip install -e '.[bench]'): no comparison")
+        if rows:
+            R["exudyn_manipulator"] = rows
+            ok = [r for r in rows if r["max_err"] <= mres["max_err"] and r["rmse"] <= mres["rmse"]]
+            match = min(ok, key=lambda r: r["wall"]) if ok else None
+            R["exudyn_manipulator_matched"] = match
+            if match:
+                print(
+                    f"  matched accuracy: Exudyn {match['elements']} el., {match['steps']} steps "
+                    f"(max err {match['max_err']:.2e} m, rmse {match['rmse']:.2e} m), whole job "
+                    f"{match['wall']:.2f} s: jflex / Exudyn {mres['no_cache'] / match['wall']:.1f}"
+                    f" without the cache, {mres['cache_warm'] / match['wall']:.1f} with a warm one"
+                )
+            else:
+                print("  no Exudyn configuration is as accurate as jflex")
 
     save()
     return R

@@ -133,13 +133,252 @@ def spin_up(n_elements=8, n_steps=4000, t1=20.0, save_dt=0.01, spectral_radius=0
     return t, transverse, axial, t_build, t_solve
 
 
+MANIPULATOR = dict(
+    length=3.0,
+    area=0.005,
+    density=3000.0,
+    second_moment=1.989e-6,
+    youngs_modulus=7e10,
+    shear_modulus=2.7e10,
+    shear_factor=0.886,  # solid circle, as the reference file
+    tip_mass=30.0,
+    hub_radius=0.5,
+    gravity=9.81,
+    omega_theta=math.pi,
+    omega_beta=math.pi / 2,
+    t_theta=1.0,
+    t_beta=2.0,
+)
+
+
+def manipulator_angles(t, p=MANIPULATOR):
+    """(theta(t), beta(t)) of paper eq. 4.3: rates that jump at t_theta and t_beta [rad]."""
+    t = np.asarray(t, dtype=float)
+    theta = p["omega_theta"] * np.maximum(t - p["t_theta"], 0.0)
+    beta = p["omega_beta"] * np.maximum(t - p["t_beta"], 0.0)
+    return theta, beta
+
+
+def _rot_y(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rot_z(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def manipulator(
+    n_elements=8,
+    n_steps=3000,
+    t1=3.0,
+    save_dt=1e-3,
+    spectral_radius=0.8,
+    symbolic=True,
+    sparse=None,
+):
+    """Build and solve the spatial manipulator of paper Sec. 4.3; returns (t, d, build_s, solve_s).
+
+    Exudyn's 3D geometrically exact (shear-deformable) beam ``ObjectBeamGeometricallyExact`` on
+    ``NodeRigidBodyRotVecLG`` nodes (section: EA, k G A with k = 0.886, G J with J = Iy + Iz,
+    E Iy, E Iz; rotary inertia rho diag(J, Iy, Iz)), the 30 kg tip mass an ``ObjectMassPoint``
+    on the tip node, gravity per element by ``LoadMassProportional``. The root node is
+    clamped to the prescribed frame by a ``GenericJoint`` (all six axes) to a ground marker at
+    the origin whose offset user function gives the translation R_Y(theta) (hub_radius, 0, 0)
+    and the Tait-Bryan (xyz) angles (0, theta, beta), i.e. R_root = R_Y(theta) R_Z(beta); with
+    ``symbolic`` the offsets are Exudyn symbolic user functions (C++, no Python callback per
+    step), else Python callbacks. Static equilibrium (``SolveStatic``, theta = beta = 0) is the
+    initial state; then generalized-alpha, fixed step, index 3, no damping. Newton relative
+    tolerance 1e-6 (Exudyn's 1e-8 is at the round-off floor from ~64 elements on, where Newton
+    stalls and the adaptive step collapses; at 32 elements the change moves the tip < 1e-7 m);
+    ``sparse`` (default: from 16 elements on) picks Exudyn's EigenSparse over its dense solver.
+
+    d [m], shape (T, 3): (tip_y_b, tip_z_b, tip_x_b_shortening) of d = R_root^T (p_tip -
+    p_root) - (L, 0, 0) as the reference CSV (R_root, p_root from the prescribed angles);
+    build_s: build + assemble + static equilibrium, solve_s: ``SolveDynamic`` wall times.
+    """
+    import exudyn as exu
+    from exudyn.itemInterface import (
+        GenericJoint,
+        LoadMassProportional,
+        MarkerBodyMass,
+        MarkerBodyRigid,
+        MarkerNodeRigid,
+        NodeRigidBodyRotVecLG,
+        ObjectBeamGeometricallyExact,
+        ObjectGround,
+        ObjectMassPoint,
+        SensorNode,
+    )
+
+    p = MANIPULATOR
+    L, ne, R = p["length"], n_elements, p["hub_radius"]
+    E, G, A, rho, Ib = (
+        p["youngs_modulus"],
+        p["shear_modulus"],
+        p["area"],
+        p["density"],
+        p["second_moment"],
+    )
+    J = 2.0 * Ib  # torsion constant Iy + Iz
+    t_build = time.perf_counter()
+    SC = exu.SystemContainer()
+    mbs = SC.AddSystem()
+    section = exu.BeamSection()
+    ksGA = p["shear_factor"] * G * A
+    section.stiffnessMatrix = np.diag([E * A, ksGA, ksGA, G * J, E * Ib, E * Ib])
+    section.inertia = rho * np.diag([J, Ib, Ib])
+    section.massPerLength = rho * A
+    gravity = [0.0, -p["gravity"], 0.0]
+    nodes = [
+        mbs.AddNode(NodeRigidBodyRotVecLG(referenceCoordinates=[R + L * i / ne, 0, 0, 0, 0, 0]))
+        for i in range(ne + 1)
+    ]
+    bodies = [
+        mbs.AddObject(
+            ObjectBeamGeometricallyExact(
+                nodeNumbers=[nodes[i], nodes[i + 1]], length=L / ne, sectionData=section
+            )
+        )
+        for i in range(ne)
+    ]
+    bodies.append(mbs.AddObject(ObjectMassPoint(nodeNumber=nodes[-1], mass=p["tip_mass"])))
+    for b in bodies:
+        mbs.AddLoad(
+            LoadMassProportional(
+                markerNumber=mbs.AddMarker(MarkerBodyMass(bodyNumber=b)), loadVector=gravity
+            )
+        )
+    # root clamp: p_root - 0 = R_Y(theta) (R, 0, 0); R_root = I RotXYZ(0, theta, beta)
+    wt, wb, tt, tb = p["omega_theta"], p["omega_beta"], p["t_theta"], p["t_beta"]
+    if symbolic:  # Exudyn's symbolic user functions run in C++
+        esym = exu.symbolic
+        from exudyn.advancedUtilities import CreateSymbolicUserFunction
+
+        zero = esym.Real(0.0)
+
+        def rates(t):
+            return (
+                esym.IfThenElse(t < tt, zero, esym.Real(wt)),
+                esym.IfThenElse(t < tb, zero, esym.Real(wb)),
+            )
+
+        def offset(mbs, t, item, par):
+            th = esym.IfThenElse(t < tt, zero, wt * (t - tt))
+            be = esym.IfThenElse(t < tb, zero, wb * (t - tb))
+            return [R * esym.cos(th), 0.0, -R * esym.sin(th), 0.0, th, be]
+
+        def offset_t(mbs, t, item, par):
+            th = esym.IfThenElse(t < tt, zero, wt * (t - tt))
+            dth, dbe = rates(t)
+            return [-R * esym.sin(th) * dth, 0.0, -R * esym.cos(th) * dth, 0.0, dth, dbe]
+
+        uf, uf_t = (
+            CreateSymbolicUserFunction(mbs, f, name, itemTypeName="ObjectJointGeneric")
+            for f, name in ((offset, "offsetUserFunction"), (offset_t, "offsetUserFunction_t"))
+        )
+    else:
+
+        def uf(mbs, t, item, par):
+            (th,), (be,) = manipulator_angles([t])
+            return [R * math.cos(th), 0.0, -R * math.sin(th), 0.0, th, be]
+
+        def uf_t(mbs, t, item, par):
+            (th,), _ = manipulator_angles([t])
+            dth, dbe = wt * (t >= tt), wb * (t >= tb)
+            return [-R * math.sin(th) * dth, 0.0, -R * math.cos(th) * dth, 0.0, dth, dbe]
+
+    ground = mbs.AddObject(ObjectGround())
+    mbs.AddObject(
+        GenericJoint(
+            markerNumbers=[
+                mbs.AddMarker(MarkerBodyRigid(bodyNumber=ground, localPosition=[0.0, 0.0, 0.0])),
+                mbs.AddMarker(MarkerNodeRigid(nodeNumber=nodes[0])),
+            ],
+            constrainedAxes=[1] * 6,
+            offsetUserFunction=uf,
+            offsetUserFunction_t=uf_t,
+        )
+    )
+    sensor = mbs.AddSensor(
+        SensorNode(
+            nodeNumber=nodes[-1],
+            storeInternal=True,
+            writeToFile=False,
+            outputVariableType=exu.OutputVariableType.Position,
+        )
+    )
+    mbs.Assemble()
+    s = exu.SimulationSettings()
+    s.staticSolver.verboseMode = 0
+    s.solution.file.write = False
+    s.solution.sensors.writePeriod = save_dt
+    exu.SolveStatic(mbs, s)  # load step time 0..1: theta = beta = 0
+    mbs.systemData.SetODE2Coordinates(
+        mbs.systemData.GetODE2Coordinates(), configuration=exu.ConfigurationType.Initial
+    )
+    s.timeIntegration.numberOfSteps = int(n_steps)
+    s.timeIntegration.endTime = float(t1)
+    s.timeIntegration.generalizedAlpha.spectralRadius = spectral_radius
+    s.timeIntegration.verboseMode = 0
+    s.timeIntegration.newton.relativeTolerance = 1e-6
+    if n_elements >= 16 if sparse is None else sparse:
+        s.linearSolverType = exu.LinearSolverType.EigenSparse
+    t_build = time.perf_counter() - t_build
+    t_solve, cpu = time.perf_counter(), time.process_time()
+    exu.SolveDynamic(mbs, s)
+    t_solve = time.perf_counter() - t_solve
+    print(f"  exudyn SolveDynamic: wall {t_solve:.3f} s, cpu {time.process_time() - cpu:.3f} s")
+    data = np.asarray(mbs.GetSensorStoredData(sensor))
+    t, pos = data[:, 0], data[:, 1:4]
+    theta, beta = manipulator_angles(t)
+    d = np.empty_like(pos)
+    for k, (th, be) in enumerate(zip(theta, beta)):
+        R_root = _rot_y(th) @ _rot_z(be)
+        d[k] = R_root.T @ (pos[k] - _rot_y(th) @ np.array([R, 0.0, 0.0])) - (L, 0.0, 0.0)
+    return t, np.stack([d[:, 1], d[:, 2], -d[:, 0]], axis=1), t_build, t_solve
+
+
+def _manipulator_table(configs):
+    """Solve time and tip error against spatial_manipulator.csv for (elements, steps) pairs."""
+    import jflex
+
+    ref = np.genfromtxt(
+        jflex.examples.reference_dir() / "spatial_manipulator.csv", delimiter=",", names=True
+    )
+    rows = []
+    for ne, ns in configs:
+        t, d, tb, ts = manipulator(n_elements=ne, n_steps=ns)
+        err = [
+            np.interp(ref["t"], t, d[:, j]) - ref[k] for j, k in enumerate(("tip_y_b", "tip_z_b"))
+        ]
+        rows.append((ne, ns, tb, ts, d[0, 0], *(np.max(np.abs(e)) for e in err)))
+        rows[-1] += tuple(np.sqrt(np.mean(e**2)) for e in err)
+    print(f"reference static sag {ref['tip_y_b'][0]:.7f} m")
+    print("elements  steps  build s  solve s  static sag m  max err y  max err z  rmse y    rmse z")
+    for ne, ns, tb, ts, sag, ey, ez, ry, rz in rows:
+        print(
+            f"{ne:8d} {ns:6d} {tb:8.3f} {ts:8.3f} {sag:13.7f} "
+            f"{ey:10.2e} {ez:10.2e} {ry:9.2e} {rz:9.2e}"
+        )
+
+
 if __name__ == "__main__":
+    import sys
+
+    if "--manipulator" in sys.argv:
+        short = "--short" in sys.argv
+        elements = (4, 8) if short else (4, 8, 16, 32)
+        steps = (1500, 3000) if short else (1500, 3000, 6000)
+        _manipulator_table([(ne, ns) for ne in elements for ns in steps])
+        sys.exit()
+
     import jflex
 
     ref = np.genfromtxt(
         jflex.examples.reference_dir() / "spinup_flexible.csv", delimiter=",", names=True
     )
-    import sys
 
     kw = dict(n_steps=400, t1=2.0) if "--short" in sys.argv else {}
     t, v, u, tb, ts = spin_up(symbolic="--python" not in sys.argv, **kw)

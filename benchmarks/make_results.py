@@ -145,6 +145,17 @@ def main():
                 + (f" ({b['per_variant'] / em['wall']:.4f}x matched)" if em else ""),
             )
         )
+        bs = R.get("batch_sharded")
+        if isinstance(bs, dict):
+            rows.append(
+                (
+                    f"... sharded over {bs['devices']} CPU devices (one per core), per variant",
+                    "<= 0.05x Exudyn",
+                    f"{1e3 * bs['per_variant']:.1f} ms: "
+                    f"{bs['per_variant'] / R['exudyn_run']['wall']:.4f}x"
+                    + (f" ({bs['per_variant'] / em['wall']:.4f}x matched)" if em else ""),
+                )
+            )
     if "grad" in R:
         g = R["grad"]
         for mode in ("grad", "jacfwd"):
@@ -164,14 +175,27 @@ def main():
                 "Spatial manipulator whole job, 2 el.",
                 "MapleSim < 10 s, ADAMS 156 s",
                 f"{m['no_cache']:.1f} s fresh, {m['cache_warm']:.1f} s with warm cache "
-                f"(peak \\|d\\| {m['peak']:.4f} m, reference 0.6983 m)",
+                f"(peak \\|d\\| {m['peak']:.4f} m, reference 0.6983 m; tip y_b, z_b max err "
+                f"{m.get('max_err', float('nan')):.2e} m, rmse {m.get('rmse', float('nan')):.2e} m)",
             )
         )
+        mm = R.get("exudyn_manipulator_matched")
         rows.append(
             (
-                "Spatial manipulator vs Exudyn at matched accuracy",
+                "Spatial manipulator vs Exudyn at matched accuracy (whole jobs)",
                 "",
-                "not measured: benchmarks/exudyn_models.py has no manipulator model yet",
+                (
+                    f"Exudyn {mm['elements']} el., {mm['steps']} steps (max err "
+                    f"{mm['max_err']:.2e} m, rmse {mm['rmse']:.2e} m): {mm['wall']:.2f} s; "
+                    f"jflex / Exudyn {m['no_cache'] / mm['wall']:.1f}x fresh, "
+                    f"{m['cache_warm'] / mm['wall']:.1f}x warm cache; Exudyn runs: "
+                    + ", ".join(
+                        f"{r['elements']}:{r['steps']} {r['wall']:.2f} s {r['max_err']:.1e} m"
+                        for r in R["exudyn_manipulator"]
+                    )
+                )
+                if mm
+                else "not measured (Exudyn not installed or no configuration as accurate)",
             )
         )
     parts = {

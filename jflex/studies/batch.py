@@ -16,6 +16,7 @@ gathered to every process.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import jax
@@ -44,6 +45,19 @@ def vmap_study(f: Callable[[PyTree], PyTree], batch: PyTree) -> PyTree:
     return jax.vmap(f)(batch)
 
 
+@functools.lru_cache(maxsize=16)
+def _cached_mapped(f, sharding):
+    return jax.jit(jax.vmap(f), out_shardings=sharding)
+
+
+def _mapped(f, sharding):
+    """The jitted vmap of `f`, kept for the next call with the same f (no retrace)."""
+    try:
+        return _cached_mapped(f, sharding)
+    except TypeError:  # an unhashable callable
+        return jax.jit(jax.vmap(f), out_shardings=sharding)
+
+
 def sharded_map(
     f: Callable[[PyTree], PyTree], batch: PyTree, devices: list | None = None
 ) -> PyTree:
@@ -67,7 +81,7 @@ def sharded_map(
     placed = jax.tree.map(
         lambda x: jax.make_array_from_callback(x.shape, sharding, lambda idx, x=x: x[idx]), host
     )
-    out = jax.jit(jax.vmap(f), out_shardings=sharding)(placed)
+    out = _mapped(f, sharding)(placed)
     if jax.process_count() > 1:
         from jax.experimental import multihost_utils
 

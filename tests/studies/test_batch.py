@@ -1,6 +1,8 @@
 """Batches: ``jax.vmap`` over 16 parameter sets equals a Python loop to round-off, the
 device-sharded sweep equals the unsharded one (4 forced CPU devices, in a subprocess),
-and the batch helpers check their input."""
+and the batch helpers check their input. The runs use generalized-alpha with fixed 1 ms
+steps (quick to compile; vmap of the adaptive implicit route: tests/studies/test_sweep.py
+and the spin-up example's sweeps)."""
 
 import json
 import os
@@ -15,9 +17,11 @@ import pytest
 
 from jflex import studies
 from jflex.examples import stiff_spin_up_beam
+from jflex.solvers import GeneralizedAlpha
 
 T1 = 0.2
 TS = np.linspace(0.0, T1, 5)
+SOLVER = GeneralizedAlpha(dt=1e-3)
 
 
 def _build(p):
@@ -38,16 +42,16 @@ def _batch(n):
 
 
 def test_vmap_equals_python_loop():
-    f = studies.trajectory(_build, _out, T1, ts=TS)
+    f = studies.trajectory(_build, _out, T1, ts=TS, solver=SOLVER)
     batch = _batch(16)
     batched = np.asarray(studies.vmap_study(f, batch))
     loop = np.stack([np.asarray(f({k: v[i] for k, v in batch.items()})) for i in range(16)])
     assert batched.shape == (16, TS.size)
-    # the members' adaptive steps are independent under vmap; batched arithmetic differs
-    # from the unbatched one only by round-off, which nudges the step-size controller:
-    # measured 2e-11 of the peak, far below the integration tolerance (rtol 1e-6)
+    # batched arithmetic differs from the unbatched one only by round-off, which can flip
+    # a Newton stopping decision (each member iterates on its own under vmap): the bound
+    # is the Newton tolerance (1e-8 relative), far above round-off
     scale = np.max(np.abs(loop))
-    assert np.max(np.abs(batched - loop)) <= 1e-10 * scale
+    assert np.max(np.abs(batched - loop)) <= 1e-8 * scale
     assert np.min(np.abs(loop[:, -1])) > 0 and np.ptp(loop[:, -1]) > 0.1 * scale  # all differ
 
 
@@ -56,12 +60,16 @@ SHARDED = textwrap.dedent(
     import json, jax, numpy as np
     from jflex import studies
     from jflex.examples import stiff_spin_up_beam
+    from jflex.solvers import GeneralizedAlpha
 
     def build(p):
         return stiff_spin_up_beam(n_elements=1, T_s=1.0, **p)
 
     ts = np.linspace(0.0, 0.2, 5)
-    f = studies.trajectory(build, lambda s: s.tip_deflection("beam")[:, 1], 0.2, ts=ts)
+    f = studies.trajectory(
+        build, lambda s: s.tip_deflection("beam")[:, 1], 0.2, ts=ts,
+        solver=GeneralizedAlpha(dt=1e-3),
+    )
     batch = {"omega_s": np.linspace(3.0, 9.0, 6), "tip_mass": np.linspace(0.0, 3.0, 6)}
     sharded = studies.sharded_map(f, batch)
     plain = np.asarray(jax.vmap(f)(batch))
@@ -83,7 +91,7 @@ def test_sharded_sweep_equals_unsharded():
     assert out.returncode == 0, out.stderr[-3000:]
     res = json.loads(out.stdout.strip().splitlines()[-1])
     assert res["devices"] == 4 and res["shape"] == [6, 5]
-    assert res["err"] <= 1e-10 * res["scale"] and res["scale"] > 0  # as vmap == loop
+    assert res["err"] <= 1e-8 * res["scale"] and res["scale"] > 0  # as vmap == loop
 
 
 def test_batch_helpers_check_their_input():

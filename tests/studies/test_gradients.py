@@ -205,15 +205,16 @@ def _sc_out(sol):
 
 def test_reverse_mode_gradient_through_the_closed_loop_slider_crank():
     """jax.jacrev of the slider-crank trajectory through generalized-alpha (each Newton
-    solve differentiated by the implicit function theorem, the time loop checkpointed)
-    against central differences. Newton (default tolerances) stops with its acceleration
-    correction below 1e-8; positions carry that times beta h^2 ~ 2.5e-7 per step, so the
-    outputs' noise is ~1e-13 and h = 1e-4 leaves the truncation ~1e-8: bound 1e-5 as for
-    the other cases."""
+    solve differentiated by the implicit-function theorem, the time loop checkpointed)
+    against central differences with h = 1e-4. The difference quotient needs outputs
+    smoother than Newton's default tolerance gives: Newton stops once the error it leaves
+    in the accelerations is below rtol |x| + atol, and at the default 1e-8 that noise
+    reached 9e-5 of the crank-length derivative (measured); at 1e-11 the errors are
+    2e-10..2e-8 (measured), the truncation's size: bound 1e-5 as for the other cases."""
     from jflex.examples import slider_crank
     from jflex.solvers import GeneralizedAlpha
 
-    solver = GeneralizedAlpha(rho_inf=0.8, dt=1e-3)
+    solver = GeneralizedAlpha(rho_inf=0.8, dt=1e-3, newton_rtol=1e-11, newton_atol=1e-11)
     f = studies.trajectory(
         lambda p: slider_crank(**p), _sc_out, SC_T1, ts=SC_TS, solver=solver, mode="reverse"
     )
