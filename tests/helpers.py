@@ -96,3 +96,8 @@ def terms_by_points(beam: Beam, A, omega, q, qd):
     w = beam.point_masses()
     inert = ffr.inertia_from_points(u, N, w)
     return inert, ffr.quadratic_velocity_from_points(A, omega, u, N, udot, uddot0, w)
+
+
+def arrays(p: dict) -> dict:
+    """A parameter dict with every value a float64 JAX array (traced, not static)."""
+    return {k: jnp.asarray(v, dtype=float) for k, v in p.items()}

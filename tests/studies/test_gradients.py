@@ -1,8 +1,8 @@
 """Exact gradients through `simulate`: forward mode (diffrax ForwardMode) on the explicit
-and implicit routes and reverse mode (RecursiveCheckpointAdjoint) through driver
-segments with impulsive momentum jumps, each against central finite differences, for
-material, section, length, tip mass, damping, driver and initial-state parameters; and
-no recompilation when parameter values change.
+and implicit routes, reverse mode through the implicit route and through generalized-alpha
+on the closed-loop slider-crank, each against central finite differences, for material,
+section, length, tip mass, damping, driver and initial-state parameters. (Reverse mode
+through momentum jumps and recompilation: tests/studies/test_gradients_jumps.py.)
 
 Finite-difference error bound: the integrations run at rtol 1e-10 / atol 1e-12, so the
 outputs carry an integration error ~1e-10 relative; a central difference with relative
@@ -17,9 +17,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import arrays
 
 from jflex import studies
-from jflex.examples import spatial_manipulator, stiff_spin_up_beam
+from jflex.examples import stiff_spin_up_beam
 from jflex.solvers import Explicit, Implicit
 
 TIGHT_EXPLICIT = Explicit(rtol=1e-10, atol=1e-12)
@@ -69,10 +70,6 @@ def _fd_check(f, J, p, keys, h=1e-4, bound=1e-5):
     return errs
 
 
-def _arrays(p):
-    return {k: jnp.asarray(v, dtype=float) for k, v in p.items()}
-
-
 # the implicit route's Newton (VeryChord) stops within kappa x tolerance of the stage
 # roots: output noise ~1e-10 relative, not differentiable; h = 1e-3 keeps it at ~1e-7 of
 # the derivative (truncation ~1e-6). Its four kinds: material, rigid body, driver, state.
@@ -97,83 +94,9 @@ def test_forward_mode_gradients_match_finite_differences(solver, keys, h):
     f = studies.trajectory(
         build, _spin_out, T1, ts=TS, initial_state=y0, solver=solver, mode="forward"
     )
-    p = _arrays(free)
+    p = arrays(free)
     J = jax.jacfwd(f)(p)
     _fd_check(f, J, p, keys, h=h)
-
-
-# the spatial manipulator (1 element), hub start at 0.05 s and pitch start at 0.1 s:
-# three driver segments, two impulsive momentum jumps
-MAN_T1 = 0.2
-MAN_TS = np.linspace(0.0, MAN_T1, 5)
-MAN_P = {
-    "youngs_modulus": 7e10,
-    "area": 0.005,
-    "tip_mass": 30.0,
-    "hub_radius": 0.5,
-    "omega_theta": float(np.pi),
-    "omega_beta": float(np.pi / 2),
-    "gravity": 9.81,
-}
-
-
-TRACES = {"count": 0}
-
-
-def _man_build(p):
-    TRACES["count"] += 1  # a Python side effect: runs only while JAX traces
-    return spatial_manipulator(n_elements=1, t_theta=0.05, t_beta=0.1, **p)
-
-
-def _man_out(sol):
-    d = sol.tip_deflection("beam")
-    return jnp.concatenate([d[:, 1], d[:, 2]])
-
-
-@pytest.fixture(scope="module")
-def manipulator_fns():
-    f = studies.trajectory(_man_build, _man_out, MAN_T1, ts=MAN_TS, solver=TIGHT_EXPLICIT)
-    loss = eqx.filter_jit(lambda p: jnp.sum(f(p) ** 2))
-    return f, loss
-
-
-def test_reverse_mode_gradient_through_momentum_jumps(manipulator_fns):
-    """jax.grad (checkpointed adjoint) of a scalar of the trajectory of a model whose
-    drivers jump twice (three scanned segments) against central differences."""
-    _, loss = manipulator_fns
-    p = _arrays(MAN_P)
-    g = jax.grad(loss)(p)
-    errs = {}
-    for k in MAN_P:
-        dp = 1e-4 * p[k]
-        fd = (loss(dict(p, **{k: p[k] + dp})) - loss(dict(p, **{k: p[k] - dp}))) / (2 * dp)
-        errs[k] = abs(float(g[k]) / float(fd) - 1.0)
-    assert max(errs.values()) < 1e-5, errs
-
-
-def test_failed_run_raises_under_grad(manipulator_fns):
-    """A run that fails raises at run time, naming the failure, instead of returning
-    inf/NaN values or gradients: here a beam 1e5 times softer under 100 g leaves the
-    small-deformation range (same compiled function: values, not structure)."""
-    f, loss = manipulator_fns
-    bad = _arrays(dict(MAN_P, youngs_modulus=7e5, gravity=981.0))
-    with pytest.raises(Exception, match="small-deformation range"):
-        jax.block_until_ready(f(bad))
-    with pytest.raises(Exception, match="small-deformation range"):
-        jax.block_until_ready(jax.grad(loss)(bad))
-
-
-def test_new_parameter_values_do_not_recompile(manipulator_fns):
-    f, _ = manipulator_fns
-    f(_arrays(MAN_P))
-    n = TRACES["count"]
-    assert n > 0
-    for scale in (1.1, 0.7):
-        f(_arrays({k: v * scale for k, v in MAN_P.items()}))
-    assert TRACES["count"] == n
-    # control: another parameter structure (gravity left at its default) does retrace
-    f(_arrays({k: v for k, v in MAN_P.items() if k != "gravity"}))
-    assert TRACES["count"] > n
 
 
 def test_parametrize_names_errors():
@@ -218,7 +141,7 @@ def test_reverse_mode_gradient_through_the_closed_loop_slider_crank():
     f = studies.trajectory(
         lambda p: slider_crank(**p), _sc_out, SC_T1, ts=SC_TS, solver=solver, mode="reverse"
     )
-    p = _arrays(SC_P)
+    p = arrays(SC_P)
     J = jax.jacrev(f)(p)
     _fd_check(f, J, p, list(SC_P))
 
@@ -239,7 +162,7 @@ def test_reverse_mode_gradient_through_the_implicit_route():
         mode="reverse",
     )
     loss = eqx.filter_jit(lambda p: jnp.sum(f(p) ** 2))
-    p = _arrays({k: SPIN_P[k] for k in keys})
+    p = arrays({k: SPIN_P[k] for k in keys})
     g = jax.grad(loss)(p)
     for k in keys:
         dp = 1e-3 * p[k]
