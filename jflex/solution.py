@@ -18,7 +18,8 @@ class Solution(eqx.Module):
 
     **Fields:** `ts` (T,) [s]; `q`, `qd` (T, n) generalized coordinates and rates; `result`
     a :class:`jflex.RESULTS` code (int); `t_end` time reached [s]; `stats` solver counters
-    (steps, accepted, rejected); `q_end`, `qd_end` the state at `t_end` (where a failed
+    (steps, accepted, rejected; generalized-alpha also counts its residual evaluations,
+    ``num_residual_evaluations``); `q_end`, `qd_end` the state at `t_end` (where a failed
     run stopped); `model` the simulated model; `limits` the (deformation, stiffening)
     limits it ran with.
     """
