@@ -15,9 +15,11 @@ transverse deflection over 0-20 s) and the ratios of the issue's targets:
   against a converged jflex run (10 elements, dt / 4: the discretisation error), against
   Exudyn's ``SolveDynamic`` (ANCF cable) for each of --exudyn-configs (elements:steps):
   the issue's 8:4000 and the cheapest one at least as accurate as jflex (matched accuracy);
-- a --batch ``jax.vmap`` over the final hub rate: time per variant against Exudyn's run,
-  on one XLA device and sharded over one device per core (``jflex.studies.sharded_map``;
-  this script sets ``--xla_force_host_platform_device_count`` to the core count);
+- a --batch ``jax.vmap`` over the final hub rate: time per variant against Exudyn's run;
+  with --sharded also split over one XLA CPU device per core (``jflex.studies.sharded_map``
+  with ``--xla_force_host_platform_device_count`` set to the core count: off by default, as
+  256-member batches over 2 forced devices on 2 cores stalled, idle, in both runs tried;
+  32 members: 147 ms per variant against 213 ms unsharded);
 - ``jax.grad`` of a trajectory loss (mean squared tip error against the reference) with
   respect to 4 parameters (E, rho, I, omega_s) against one forward run of the same loss;
 - the spatial manipulator's whole job (build, static equilibrium, compile, run 3 s with
@@ -33,11 +35,12 @@ shared machine the wall time includes waiting for a core, cpu does not.
 from __future__ import annotations
 
 import os
+import sys
 
 os.environ["JFLEX_NO_CACHE"] = "1"  # this process measures compilation itself
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-# one XLA CPU device per core, for the sharded batch (single runs use the first device)
-if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+# --sharded: one XLA CPU device per core for the batch (single runs use the first device)
+if "--sharded" in sys.argv and "device_count" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (
         os.environ.get("XLA_FLAGS", "")
         + f" --xla_force_host_platform_device_count={os.cpu_count() or 1}"
@@ -47,7 +50,6 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
-import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -300,6 +302,9 @@ def main(argv=None):
         help="parts to skip: modeling exudyn run batch grad manipulator",
     )
     p.add_argument("--json", type=Path)
+    p.add_argument(
+        "--sharded", action="store_true", help="also time the batch sharded over the cores"
+    )
     a = p.parse_args(argv)
     R = {"elements": a.elements, "batch_size": a.batch, "repeats": a.repeats}
     R["argv"] = list(sys.argv[1:] if argv is None else argv)
@@ -434,7 +439,7 @@ def main(argv=None):
             f"its single run: {dev:.1e} m"
         )
         runs = [("vmap, 1 device", bw)]
-        if jax.device_count() > 1:
+        if a.sharded and jax.device_count() > 1:
             fs = lambda w: tip_history(model, {**params, "omega_s": w}, ts, solver)
             vs, first_s, _ = timed(jflex.studies.sharded_map, fs, omegas)
             sw, sc = median_times(

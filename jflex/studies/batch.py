@@ -12,6 +12,11 @@ coordinator address, process count and id, or the cluster's environment) before 
 JAX call; :func:`jax.devices` then lists the devices of all hosts, every process calls
 :func:`sharded_map` with the same batch, each computes its own shards, and the result is
 gathered to every process.
+
+One CPU split into several devices (``XLA_FLAGS=--xla_force_host_platform_device_count=N``)
+is a test set-up more than a speed-up: the devices share the cores, and on a 2-core
+machine (jax 0.10.2) a 32-member spin-up batch over 2 such devices ran 1.45x faster than
+plain ``vmap`` while 256 members stalled, idle, inside XLA.
 """
 
 from __future__ import annotations
