@@ -12,8 +12,9 @@ constraint rows are scaled by 1/(beta h^2) so that the Newton matrix stays well 
 as h -> 0 (Bottasso, Bauchau & Cardona 2007). Newton reuses its iteration matrix (a
 forward-difference Jacobian, built one column per residual evaluation so that the compiled
 loop holds one copy of the residual) while it contracts well, and runs without gradients;
-the implicit-function theorem with the exact Jacobian (``jax.jacfwd``) at the root gives
-the derivative, so ``jax.grad`` and ``jax.jacfwd`` work through every step. (optimistix's
+the implicit-function theorem at the root gives the derivative, so ``jax.grad`` and
+``jax.jacfwd`` work through every step (forward mode solves with the exact ``jax.jacfwd``
+Jacobian; reverse mode refines Newton's own matrix with a few residual vjps). (optimistix's
 Newton was tried first: its Hairer-style divergence test rejected converging iterations
 after the slider-crank's torque cut-off.) The time loop
 is ``equinox.internal.while_loop`` (checkpointed: reverse-mode differentiable).
@@ -62,6 +63,10 @@ class GeneralizedAlpha(eqx.Module):
       (forward-mode differentiable, e.g. `jax.jacfwd`).
     - `extrapolate`: start Newton from (q_ddot, lambda) extrapolated linearly from the last
       two steps (True) or from the last step's.
+    - `derivative_solve`: how reverse mode solves with the transposed Jacobian at each
+      step's root: "refined" (default: Newton's iteration matrix refined by a few residual
+      vjps to 1e-10) or "exact" (the exact Jacobian by ``jax.jacfwd``: N jvps a step).
+      Forward mode always uses the exact one.
     - `checkpoints`: reverse mode: how many step states the checkpointed loop keeps (more
       recompute fewer steps and take more memory). None: enough for every step within
       `_CHECKPOINT_BYTES` (16 MB) of states, and at least equinox's ~sqrt(2 max_steps).
@@ -81,6 +86,7 @@ class GeneralizedAlpha(eqx.Module):
     newton_atol: float = eqx.field(default=1e-8, converter=_array)
     newton_max_steps: int = eqx.field(static=True, default=25)
     loop: str = eqx.field(static=True, default="checkpointed")
+    derivative_solve: str = eqx.field(static=True, default="refined")
     checkpoints: int | None = eqx.field(static=True, default=None)
     extrapolate: bool = eqx.field(static=True, default=True)
 
@@ -96,6 +102,11 @@ class GeneralizedAlpha(eqx.Module):
         if self.checkpoints is not None and not int(self.checkpoints) >= 1:
             raise ValueError(
                 f"GeneralizedAlpha: checkpoints must be a positive int, got {self.checkpoints}"
+            )
+        if self.derivative_solve not in ("refined", "exact"):
+            raise ValueError(
+                "GeneralizedAlpha: derivative_solve must be 'refined' or 'exact', "
+                f"got {self.derivative_solve!r}"
             )
         if self.loop not in ("checkpointed", "lax"):
             raise ValueError(
@@ -238,7 +249,10 @@ def _newton(x0, J0inv, p, method):
 # at the root, dx = -J^-1 dF/dp dp, never that of the Newton iterations. Forward mode (the
 # "lax" loop) gets it as a custom JVP; reverse mode (the checkpointed loop) as a custom
 # VJP, p_bar = -(dF/dp)^T J^-T x_bar: the backward pass then neither repeats Newton nor
-# linearises and transposes a JVP (jax.grad through a 2000-step run: 5.8 -> 4.4 s).
+# linearises and transposes a JVP (jax.grad through a 2000-step run: 5.8 -> 4.4 s). The
+# transposed solve refines Newton's iteration matrix instead of building the exact
+# Jacobian (N jvps: 0.6-0.8 ms a step at N = 18, against ~50 us per refinement), 1e-10
+# relative: jax.grad of the 2000-step spin-up loss 2.9 -> 1.8 s, same gradient to 1e-14.
 
 
 @eqx.filter_custom_jvp
@@ -251,6 +265,8 @@ def _root_jvp_rule(primals, tangents):
     x0, J0inv, p, method = primals
     _, _, dp, dmethod = tangents
     x, Jinv, ok, k = _newton(x0, J0inv, p, method)
+    # exact Jacobian: under jax.jacfwd the rule is batched over the tangents, where a
+    # refinement (as in reverse mode) would run to the slowest of them
     J = jax.jacfwd(lambda x_: _residual(x_, p, method))(x)
     _, dF = eqx.filter_jvp(lambda p_, m_: _residual(x, p_, m_), (p, method), (dp, dmethod))
     dx = -jnp.linalg.solve(J, dF)
@@ -265,24 +281,69 @@ def _root_vjp(p_method, x0, J0inv):
 @_root_vjp.def_fwd
 def _root_vjp_fwd(perturbed, p_method, x0, J0inv):
     out = _newton(x0, J0inv, *p_method)
-    return out, out[0]
+    return out, (out[0], out[1])  # the root and Newton's iteration matrix there
 
 
 @_root_vjp.def_bwd
-def _root_vjp_bwd(x, grad_obj, perturbed, p_method, x0, J0inv):
+def _root_vjp_bwd(res, grad_obj, perturbed, p_method, x0, J0inv):
+    x, Jinv = res
     x_bar = grad_obj[0]
     if x_bar is None:
         return jax.tree.map(lambda _: None, p_method)
-    J = jax.jacfwd(lambda x_: _residual(x_, *p_method))(x)
-    w = jnp.linalg.solve(J.T, x_bar)
     diff, static = eqx.partition(p_method, perturbed)
-    _, vjp = jax.vjp(lambda d: _residual(x, *eqx.combine(d, static)), diff)
-    return jax.tree.map(lambda g: -g, vjp(w)[0])
+    # one linearisation of the residual at the root serves the transposed solve (x part)
+    # and the parameters' cotangents (d part)
+    _, vjp = jax.vjp(lambda x_, d: _residual(x_, *eqx.combine(d, static)), x, diff)
+    exact_JT = lambda: jax.jacfwd(lambda x_: _residual(x_, *p_method))(x).T
+    w = _refined_solve(lambda w_: vjp(w_)[0], Jinv.T, x_bar, exact_JT, p_method[1])
+    return jax.tree.map(lambda g: -g, vjp(w)[1])
+
+
+# the solves of the derivatives: refined until the correction is below _REFINE_RTOL |w|
+# (max norms); the exact Jacobian after _REFINE_MAX_STEPS corrections without that
+_REFINE_RTOL = 1e-10
+_REFINE_MAX_STEPS = 12
+
+
+def _refined_solve(apply_A, P, b, exact_A, method: GeneralizedAlpha):
+    """w with A w = b, where `apply_A(w)` = A w (here a residual vjp: A = J^T) and `P` ~
+    A^-1 comes from Newton's iteration matrix at the root (possibly stale).
+
+    Iterative refinement, w <- w + P (b - A w), contracts at Newton's own rate (I - P A has
+    the spectrum of Newton's iteration matrix I - Jinv J, transposed or not), which Newton
+    keeps below 0.25 by refreshing the matrix: a few jvps or vjps (about six at 1e-10 on
+    the spin-up beam) replace the exact N x N Jacobian (N jvps). If the corrections do not
+    fall below `_REFINE_RTOL` |w| within `_REFINE_MAX_STEPS`, or P is missing (NaN), the
+    exact matrix `exact_A()` is solved instead (always with `method.derivative_solve`
+    "exact")."""
+    if method.derivative_solve == "exact":
+        return jnp.linalg.solve(exact_A(), b)
+
+    def small(dw, w):
+        return jnp.max(jnp.abs(dw)) <= _REFINE_RTOL * jnp.max(jnp.abs(w))
+
+    def cond(c):
+        return (~c[1]) & (c[2] < _REFINE_MAX_STEPS)
+
+    def body(c):
+        w, _, k = c
+        w_new = w + P @ (b - apply_A(w))
+        return w_new, small(w_new - w, w_new) | ~jnp.all(jnp.isfinite(w_new)), k + 1
+
+    usable = jnp.all(jnp.isfinite(P))
+    w0 = jnp.where(usable, jnp.where(usable, P, 0.0) @ b, 0.0)
+    w, stop, _ = jax.lax.while_loop(cond, body, (w0, ~usable, jnp.asarray(0)))
+    good = usable & stop & jnp.all(jnp.isfinite(w))
+    # the fallback as a loop of at most one pass, not a lax.cond: under jax.vmap (batched
+    # gradients) a cond evaluates both branches for every member, a loop only runs when
+    # some member needs it
+    fallback = lambda c: (jnp.linalg.solve(exact_A(), b), jnp.asarray(False))
+    return jax.lax.while_loop(lambda c: c[1], fallback, (w, ~good))[0]
 
 
 def _root(x0, J0inv, p, method):
-    """(x, Jinv, converged, residual evaluations) of `_newton`, differentiable by the implicit-function theorem
-    in the mode that `method.loop` allows."""
+    """(x, Jinv, converged, residual evaluations) of `_newton`, differentiable by the
+    implicit-function theorem in the mode that `method.loop` allows."""
     if method.loop == "lax":
         return _root_jvp(x0, J0inv, p, method)
     # the root does not depend on the initial guess: no derivative flows through x0

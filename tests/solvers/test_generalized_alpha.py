@@ -160,3 +160,56 @@ def test_extrapolated_newton_guess_changes_results_only_within_tolerance():
     np.testing.assert_allclose(runs[True].q, runs[False].q, rtol=0, atol=1e-7)
     evals = {ex: int(r.stats["num_residual_evaluations"]) for ex, r in runs.items()}
     assert evals[True] < 0.9 * evals[False], evals
+
+
+def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one():
+    """The reverse-mode solve J^T w = b from Newton's stale iteration matrix: refined to
+    1e-10 relative (the stopping tolerance; measured 3e-12) when the matrix contracts,
+    the exact Jacobian when it does not (a matrix of the wrong sign diverges) or is
+    missing (NaN, before Newton built one)."""
+    from jflex.solvers import generalized_alpha as ga
+
+    rng = np.random.default_rng(3)
+    N = 12
+    J = jnp.asarray(np.eye(N) * 4.0 + rng.normal(size=(N, N)))
+    b = jnp.asarray(rng.normal(size=N))
+    exact = np.linalg.solve(np.asarray(J).T, np.asarray(b))
+    JT = lambda w: J.T @ w
+    stale = jnp.linalg.inv(J + 0.02 * jnp.asarray(rng.normal(size=(N, N))))
+    # the stale matrix contracts: refinement alone (a fallback to the wrong "exact" matrix
+    # 2 J would spoil w); the matrix of the wrong sign diverges and NaN poisons w, so only
+    # the fallback to the exact J gives the accurate answers asserted below
+    for Jinv, exact_J in ((stale, 2.0 * J), (-stale, J), (stale * jnp.nan, J)):
+        solve = lambda Ji, Je: ga._refined_solve(JT, Ji.T, b, lambda: Je.T, GA())
+        w = jax.jit(solve)(Jinv, exact_J)
+        err = np.max(np.abs(w - exact)) / np.max(np.abs(exact))
+        assert err < 1e-10
+
+
+def test_refined_derivative_solves_agree_with_the_exact_jacobian():
+    """jax.grad (checkpointed loop) of the tip deflection of the flexible spin-up beam
+    (2 elements, 150 steps) with respect to E, rho and the final hub rate, with the
+    transposed solves refined from Newton's matrix (the default) and with the exact
+    jacfwd Jacobian, against jax.jacfwd (plain loop, exact Jacobian); and vmapped over two
+    parameter sets (batched refinement). All agree to 1e-9 relative (the refinement stops
+    at 1e-10 a step; measured at most 2.2e-15)."""
+    model = jflex.examples.spin_up_beam(n_elements=2)
+    sec = lambda m: m.bodies[1].beam.sections[0]
+
+    def tip(p, **kw):
+        m = eqx.tree_at(lambda m: (sec(m).E, sec(m).rho), model, (p[0] * 7e10, p[1] * 3000.0))
+        m = eqx.tree_at(lambda m: m.joints[0].driver.omega_s, m, p[2] * 6.0)
+        sol = jflex.simulate(m, 1.5, n_save=4, solver=GA(dt=1e-2, **kw))
+        return jnp.sum(sol.tip_deflection("beam")[:, 1])
+
+    p = jnp.ones(3)
+    p2 = jnp.stack([p, jnp.asarray([1.2, 0.9, 1.1])])
+    ref = jax.jit(jax.jacfwd(lambda p: tip(p, loop="lax")))
+    grad = {
+        how: jax.jit(jax.grad(lambda p: tip(p, derivative_solve=how)))
+        for how in ("refined", "exact")
+    }
+    got = {how: (g(p), ref(p)) for how, g in grad.items()}
+    got["vmap"] = (jax.vmap(grad["refined"])(p2), jax.vmap(ref)(p2))
+    errs = {k: float(jnp.max(jnp.abs(a - b)) / jnp.max(jnp.abs(b))) for k, (a, b) in got.items()}
+    assert max(errs.values()) < 1e-9, errs
