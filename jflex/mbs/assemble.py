@@ -95,6 +95,34 @@ def equations_of_motion(model: Model, q: Float[Array, " n"], qd: Float[Array, " 
     return 0.5 * (M + M.T), Q
 
 
+def dynamic_residual(
+    model: Model, q: Float[Array, " n"], qd: Float[Array, " n"], qdd: Float[Array, " n"], t
+) -> Float[Array, " n"]:
+    """``M*(q, t) q_ddot - Q*(q, q_dot, t)`` (n,) without forming M* or the body Jacobians.
+
+    By d'Alembert: ``sum_b J_b^T (M_b v_dot_b - Q_b - F_b) - Q_joints``, where the body
+    accelerations ``v_dot_b = J_b q_ddot + a_b`` are one jvp of the velocity map along
+    (q_dot, q_ddot, 1) and ``J_b^T`` is its vjp in q_dot (the map is affine in q_dot).
+    The same terms as :func:`equations_of_motion` (tested to round-off) with no n-column
+    Jacobian inside: what an implicit integrator's Newton residual needs."""
+    t = jnp.asarray(t, dtype=q.dtype)
+    vel = lambda q_, qd_, t_: body_velocities(model, q_, qd_, t_)
+    v, vdot = jax.jvp(vel, (q, qd, t), (qd, qdd, jnp.ones_like(t)))
+    poses = body_poses(model, q, t)
+    y = []
+    for b, (R, A, qf), vb, ab in zip(model.bodies, poses, v, vdot):
+        Mb, Qb = b.terms(A, vb[3:6], qf, vb[6:], model.gravity)
+        y.append(Mb @ ab - Qb)
+    for ld in model.loads:
+        body, marker = parse_marker(ld.marker)
+        if body == GROUND:
+            continue
+        i = model.topology.body_names.index(body)
+        y[i] = y[i] - _load_force(model, ld, i, marker, poses[i], t)
+    _, transpose = jax.vjp(lambda qd_: vel(q, qd_, t), qd)
+    return transpose(y)[0] - joint_forces(model, q, qd, t)
+
+
 def joint_forces(model: Model, q, qd, t):
     """Springs, dampers and actuators acting on the free joint coordinates."""
     Q = jnp.zeros(model.n_coords)
@@ -117,13 +145,18 @@ def load_forces(model: Model, q, t, poses, J):
         if body == GROUND:
             continue
         i = model.topology.body_names.index(body)
-        R, A, qf = poses[i]
-        F = ld.value(t)
-        if ld.frame == "marker":
-            _, Am = model.bodies[i].marker_frame(qf, marker)
-            F = A @ Am @ F
-        Q = Q + J[i].T @ model.bodies[i].marker_force(A, F, qf, marker)
+        Q = Q + J[i].T @ _load_force(model, ld, i, marker, poses[i], t)
     return Q
+
+
+def _load_force(model: Model, ld, i: int, marker, pose, t):
+    """Body-level generalized force of the load `ld` on body i (in its quasi-velocities)."""
+    R, A, qf = pose
+    F = ld.value(t)
+    if ld.frame == "marker":
+        _, Am = model.bodies[i].marker_frame(qf, marker)
+        F = A @ Am @ F
+    return model.bodies[i].marker_force(A, F, qf, marker)
 
 
 def accelerations(model: Model, q, qd, t) -> Float[Array, " n"]:

@@ -158,8 +158,7 @@ def _residual(x, p, method: GeneralizedAlpha):
     beta = method.coefficients()[3]
     qdd, lam = x[:n], x[n:]
     q, qd, _ = _kinematics(method, qdd, state, h)
-    M, Q = assemble.equations_of_motion(model, q, qd, t1)
-    r1 = M @ qdd - Q
+    r1 = assemble.dynamic_residual(model, q, qd, qdd, t1)
     if m == 0:
         return r1
     C, vjp = jax.vjp(lambda q_: constraints.constraint_residual(model, q_, t1), q)

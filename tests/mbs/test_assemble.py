@@ -177,6 +177,7 @@ def routes(model, q, qd, t):
 
     def one(q, qd, t):
         M, Q = assemble.equations_of_motion(model, q, qd, t)
+        qdd = 2.0 * jnp.cos(3.0 * q) - qd  # any accelerations
         T = lambda q_, qd_, t_: kinetic_energy_ref(model, q_, qd_, t_)
         dT_dqd = jax.grad(T, argnums=1)
         # d/dt (dT/dqd) at qdd = 0: (d^2T/dqd dq) qd + d^2T/dqd dt
@@ -197,6 +198,8 @@ def routes(model, q, qd, t):
             dV=jax.grad(lambda q_: gravity_energy_ref(model, q_, t))(q),
             dU=jax.grad(lambda q_: assemble.strain_energy(model, q_))(q),
             loads_ref=load_forces_ref(model, q, t),
+            residual=assemble.dynamic_residual(model, q, qd, qdd, t),
+            residual_ref=M @ qdd - Q,
         )
 
     return jax.vmap(one)(q, qd, t)
@@ -300,6 +303,16 @@ def test_point_forces_are_marker_jacobian_transpose_times_force(case):
     b, ld = out["bare"], out["loads"]
     for dq, ref in zip(ld["Q"] - b["Q"], ld["loads_ref"]):
         assert rel_err(dq, ref) < RTOL
+
+
+def test_dynamic_residual_is_mass_matrix_times_accelerations_minus_forces(case):
+    """The matrix-free residual (body accelerations by a jvp, J^T by a vjp) equals
+    M* q_ddot - Q* of the assembled equations, bare, with gravity and with point loads
+    (global and marker axes), at random states: the same sums in another order."""
+    _, _, out = case
+    for variant in out.values():
+        for r, ref in zip(variant["residual"], variant["residual_ref"]):
+            assert rel_err(r, ref) < 1e-12
 
 
 def test_accelerations_and_mass_matrix_helpers():
