@@ -42,6 +42,32 @@ def _theta_symbolic(t, omega_s=6.0, T_s=15.0):
     return esym.IfThenElse(t < T_s, a, omega_s * (t - 0.5 * T_s))
 
 
+def _tip_sensor(mbs, node):
+    """An internally stored position sensor on `node` (the beam's tip node)."""
+    import exudyn as exu
+    from exudyn.itemInterface import SensorNode
+
+    return mbs.AddSensor(
+        SensorNode(
+            nodeNumber=node,
+            storeInternal=True,
+            writeToFile=False,
+            outputVariableType=exu.OutputVariableType.Position,
+        )
+    )
+
+
+def _timed_solve(mbs, settings):
+    """``SolveDynamic`` with its wall and cpu times printed; returns the wall time [s]."""
+    import exudyn as exu
+
+    wall, cpu = time.perf_counter(), time.process_time()
+    exu.SolveDynamic(mbs, settings)
+    wall = time.perf_counter() - wall
+    print(f"  exudyn SolveDynamic: wall {wall:.3f} s, cpu {time.process_time() - cpu:.3f} s")
+    return wall
+
+
 def spin_up(n_elements=8, n_steps=4000, t1=20.0, save_dt=0.01, spectral_radius=0.9, symbolic=True):
     """Build and solve the flexible spin-up beam; returns (t, tip_transverse, tip_axial,
     build_s, solve_s): the tip displacement in the hub frame (as the reference CSV) and the
@@ -53,7 +79,6 @@ def spin_up(n_elements=8, n_steps=4000, t1=20.0, save_dt=0.01, spectral_radius=0
         NodePoint2DSlope1,
         NodePointGround,
         ObjectANCFCable2D,
-        SensorNode,
     )
 
     p = SPINUP
@@ -103,14 +128,7 @@ def spin_up(n_elements=8, n_steps=4000, t1=20.0, save_dt=0.01, spectral_radius=0
         m = mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=nodes[0], coordinate=c))
         kw = {"offsetUserFunction": offsets[c]} if c in offsets else {}
         mbs.AddObject(CoordinateConstraint(markerNumbers=[m_ground, m], **kw))
-    sensor = mbs.AddSensor(
-        SensorNode(
-            nodeNumber=nodes[-1],
-            storeInternal=True,
-            writeToFile=False,
-            outputVariableType=exu.OutputVariableType.Position,
-        )
-    )
+    sensor = _tip_sensor(mbs, nodes[-1])
     mbs.Assemble()
     s = exu.SimulationSettings()
     s.timeIntegration.numberOfSteps = int(n_steps)
@@ -120,10 +138,7 @@ def spin_up(n_elements=8, n_steps=4000, t1=20.0, save_dt=0.01, spectral_radius=0
     s.solutionSettings.writeSolutionToFile = False
     s.solutionSettings.sensorsWritePeriod = save_dt
     t_build = time.perf_counter() - t_build
-    t_solve, cpu = time.perf_counter(), time.process_time()
-    exu.SolveDynamic(mbs, s)
-    t_solve = time.perf_counter() - t_solve
-    print(f"  exudyn SolveDynamic: wall {t_solve:.3f} s, cpu {time.process_time() - cpu:.3f} s")
+    t_solve = _timed_solve(mbs, s)
     data = np.asarray(mbs.GetSensorStoredData(sensor))
     t, x, y = data[:, 0], data[:, 1], data[:, 2]
     th = np.array([hub_angle(ti) for ti in t])
@@ -209,7 +224,6 @@ def manipulator(
         ObjectBeamGeometricallyExact,
         ObjectGround,
         ObjectMassPoint,
-        SensorNode,
     )
 
     p = MANIPULATOR
@@ -301,14 +315,7 @@ def manipulator(
             offsetUserFunction_t=uf_t,
         )
     )
-    sensor = mbs.AddSensor(
-        SensorNode(
-            nodeNumber=nodes[-1],
-            storeInternal=True,
-            writeToFile=False,
-            outputVariableType=exu.OutputVariableType.Position,
-        )
-    )
+    sensor = _tip_sensor(mbs, nodes[-1])
     mbs.Assemble()
     s = exu.SimulationSettings()
     s.staticSolver.verboseMode = 0
@@ -326,10 +333,7 @@ def manipulator(
     if n_elements >= 16 if sparse is None else sparse:
         s.linearSolverType = exu.LinearSolverType.EigenSparse
     t_build = time.perf_counter() - t_build
-    t_solve, cpu = time.perf_counter(), time.process_time()
-    exu.SolveDynamic(mbs, s)
-    t_solve = time.perf_counter() - t_solve
-    print(f"  exudyn SolveDynamic: wall {t_solve:.3f} s, cpu {time.process_time() - cpu:.3f} s")
+    t_solve = _timed_solve(mbs, s)
     data = np.asarray(mbs.GetSensorStoredData(sensor))
     t, pos = data[:, 0], data[:, 1:4]
     theta, beta = manipulator_angles(t)
