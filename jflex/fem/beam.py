@@ -65,6 +65,8 @@ class Beam(eqx.Module):
     formulation: str = eqx.field(static=True)
     rotary_inertia: bool = eqx.field(static=True)
     quadrature_order: int = eqx.field(static=True)
+    # K_f assembled once (see `with_stiffness`); None: assembled where it is used
+    stiffness_matrix: Float[Array, "nf nf"] | None
 
     def __init__(
         self,
@@ -134,6 +136,7 @@ class Beam(eqx.Module):
         self.formulation = formulation
         self.rotary_inertia = bool(rotary_inertia)
         self.quadrature_order = int(quadrature_order)
+        self.stiffness_matrix = None
 
     # ------------------------------------------------------------------ layout (static)
     @property
@@ -373,12 +376,25 @@ class Beam(eqx.Module):
 
     def stiffness(self) -> Float[Array, "nf nf"]:
         """Constant elastic stiffness K_f (nf, nf) of the elastic coordinates."""
+        if self.stiffness_matrix is not None:
+            return self.stiffness_matrix
         ke = self.element_stiffness()
         idx = N_NODE_DOF * np.arange(self.n_elements)[:, None] + np.arange(N_ELEM_DOF)[None, :]
         n = N_NODE_DOF * self.n_nodes
         K = jnp.zeros((n, n)).at[idx[:, :, None], idx[:, None, :]].add(ke)
         k = self.kept
         return K[np.ix_(k, k)]
+
+    def with_stiffness(self) -> "Beam":
+        """This beam with K_f assembled once and kept (:meth:`stiffness` then returns it).
+
+        For the integrators, which call it before their time loop: the residual at every
+        step then holds no Hessian of the strain energy, and reverse mode maps K_f's
+        cotangent to the section's parameters once instead of at every step. A kept matrix
+        does not follow later edits of the section (it is built from the values here)."""
+        return eqx.tree_at(
+            lambda b: b.stiffness_matrix, self, self.stiffness(), is_leaf=lambda x: x is None
+        )
 
     def damping(self, q_f: Float[Array, " nf"]) -> Float[Array, "nf nf"]:
         """Rayleigh damping matrix ``a M_ff(q_f) + b K_f``."""

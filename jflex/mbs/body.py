@@ -54,6 +54,11 @@ class AbstractBody(eqx.Module):
     def mass_matrix(self, A, q_f) -> Float[Array, "n n"]:
         return ffr.mass_matrix(A, self.inertia(q_f))
 
+    def with_constants(self) -> "AbstractBody":
+        """This body with its state-independent terms computed once (for the integrators,
+        before their time loop); the same body where there are none."""
+        return self
+
     def terms(self, A, omega, q_f, q_f_dot, gravity):
         """Mass matrix and applied forces together: ``(M_b, Q_b)``."""
         return self.mass_matrix(A, q_f), self.applied_forces(A, omega, q_f, q_f_dot, gravity)
@@ -223,6 +228,9 @@ class FlexibleBody(AbstractBody):
 
     def strain_energy(self, q_f):
         return self.beam.strain_energy(q_f)
+
+    def with_constants(self):
+        return eqx.tree_at(lambda b: b.beam, self, self.beam.with_stiffness())
 
     def marker_names(self):
         return tuple(self.marker_fractions)

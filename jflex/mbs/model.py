@@ -227,6 +227,12 @@ class Model(eqx.Module):
         """Number of loop-closure constraint equations (0 for an open tree)."""
         return self.topology.n_constraints
 
+    def with_constants(self) -> "Model":
+        """This model with every body's state-independent terms (a beam's stiffness matrix)
+        computed once: what the integrators call before their time loop, so that the step
+        residual and its reverse-mode transpose do not rebuild them at every step."""
+        return eqx.tree_at(lambda m: m.bodies, self, tuple(b.with_constants() for b in self.bodies))
+
     def body(self, name: str) -> AbstractBody:
         names = self.topology.body_names
         if name not in names:

@@ -81,6 +81,26 @@ def test_stiffness_is_hessian_of_strain_energy():
     np.testing.assert_array_equal(_energy_checks(other, q)[2], K)
 
 
+def test_kept_stiffness_is_the_assembled_one_with_its_derivative():
+    """`Beam.with_stiffness` (what the integrators call before their time loop) keeps K_f
+    assembled once: the same matrix, and the same derivative of q^T K_f q in the section's
+    modulus through the kept matrix (built from the traced E) as through the assembly."""
+    beam = fat_beam(3)
+    q = jnp.asarray(np.random.default_rng(1).normal(size=beam.n_coords))
+    assert beam.stiffness_matrix is None
+    np.testing.assert_array_equal(beam.with_stiffness().stiffness(), beam.stiffness())
+
+    def energy(E, keep):
+        sec = eqx.tree_at(lambda s: s.E, beam.sections[0], E)
+        b = eqx.tree_at(lambda b: b.sections, beam, (sec,))
+        return q @ (b.with_stiffness() if keep else b).stiffness() @ q
+
+    E = beam.sections[0].E
+    g_kept, g_assembled = (jax.grad(energy)(E, keep) for keep in (True, False))
+    assert float(g_assembled) != 0.0
+    assert abs(float(g_kept - g_assembled)) <= 1e-14 * abs(float(g_assembled))
+
+
 def _classical_element(le, sec):
     """Closed-form 12x12 stiffness (Przemieniecki, Theory of Matrix Structural Analysis) in
     the dof order [u v w tx ty tz]_a [u v w tx ty tz]_b, with theta_z = v', theta_y = -w'."""
