@@ -107,6 +107,7 @@ def _integrate(
 ):
     """Integrate over the segments between `bounds` (driver rate jumps) with one compiled
     diffeqsolve, scanned over the segments."""
+    model = model.with_constants()
     n, n_seg, n_ts = model.n_coords, bounds.shape[0] - 1, ts.shape[0]
 
     def non_finite(t, y, args, **kwargs):
@@ -209,7 +210,8 @@ def simulate(
       loops run in the index-1 form with Baumgarte stabilisation on the first two and in
       the index-3 form on the last.
     - `max_steps`: step budget of each integration segment (generalized-alpha: of the
-      whole run).
+      whole run; with fixed steps known before the run, the loop takes the run's own
+      step count when that is smaller).
     - `deformation_limit`: stop when a beam's largest nodal translation exceeds this
       fraction of its length (the FFR beam's small-deformation range); None disables.
     - `stiffening_limit`: stop when a beam with the linear formulation reaches this ratio
@@ -257,13 +259,18 @@ def simulate(
         constraints.check_constraints(model, q0, t0f)
     bounds = jnp.asarray([t0f, *jumps, t1f])
     if isinstance(solver, GeneralizedAlpha):
+        # a fixed-step run's loop is sized to its steps (+ 2 for round-off in the replay)
+        known = generalized_alpha.fixed_step_iterations(
+            solver, t0f, t1f, ts_np, jumps, model.n_constraints == 0
+        )
+        budget = int(max_steps) if known is None else min(int(max_steps), known + 2)
         ys, y_end, result, t_end, stats = _integrate_generalized_alpha(
             model,
             jnp.concatenate([q0, qd0]),
             jnp.asarray(ts_np),
             bounds,
             solver,
-            int(max_steps),
+            budget,
             deformation_limit,
             stiffening_limit,
         )

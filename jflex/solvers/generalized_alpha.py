@@ -17,7 +17,12 @@ the implicit-function theorem at the root gives the derivative, so ``jax.grad`` 
 Jacobian; reverse mode refines Newton's own matrix with a few residual vjps). (optimistix's
 Newton was tried first: its Hairer-style divergence test rejected converging iterations
 after the slider-crank's torque cut-off.) The time loop
-is ``equinox.internal.while_loop`` (checkpointed: reverse-mode differentiable).
+is ``equinox.internal.while_loop`` (checkpointed: reverse-mode differentiable). Each of
+its iterations finishes the step whose root the previous iteration solved and then solves
+the next one, so the reverse pass, which re-runs an iteration from its checkpoint, takes
+the root from the loop state instead of repeating Newton; a fixed-step run whose step is
+known before the run sizes the loop to its steps (`fixed_step_iterations`), so that every
+step is checkpointed (jax.grad of the 2000-step spin-up loss 1.6 -> 1.0 s).
 
 The method is second-order accurate; the spectral radius at infinite frequency `rho_inf`
 in [0, 1] sets its numerical damping of high-frequency modes (1: none, energy-conserving for
@@ -32,6 +37,7 @@ import equinox as eqx
 import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._results import RESULTS
 from ..mbs import assemble, constraints
@@ -141,6 +147,36 @@ class GeneralizedAlpha(eqx.Module):
         return am, af, gamma, beta
 
 
+def fixed_step_iterations(method: GeneralizedAlpha, t0, t1, ts, jumps, open_tree):
+    """Loop iterations of a fixed-step run from t0 to t1 [s] with save times `ts` and
+    driver jumps `jumps` (the steps, plus the h = 0 solves of an open tree at the start and
+    after each jump): the time grid of `integrate`, replayed in float64. None where it is
+    not known before the run: adaptive steps, or a traced `dt` (under jit/vmap/grad).
+
+    A known count lets the loop be sized to the run, so that reverse mode keeps a
+    checkpoint of every step (see `integrate`)."""
+    if method.adaptive:
+        return None
+    try:
+        h = float(method.dt)
+    except (TypeError, jax.errors.ConcretizationTypeError):
+        return None
+    t0, t1 = float(t0), float(t1)
+    if (t1 - t0) / h > 1e7:
+        return None
+    eps = 1e-12 * max(1.0, abs(t1))
+    stops = np.unique(np.concatenate([np.asarray(ts, dtype=float), [t0, *jumps, t1]]))
+    t, k, i = t0, 0, 0
+    while t < t1 - eps:
+        while stops[i] <= t + eps:
+            i += 1
+        gap = stops[i] - t
+        h_eff = gap if gap <= h * (1.0 + 1e-6) else (0.5 * gap if gap < 2.0 * h else h)
+        t = stops[i] if h_eff == gap else t + h_eff
+        k += 1
+    return k + ((1 + len(jumps)) if open_tree else 0)
+
+
 def _kinematics(method: GeneralizedAlpha, qdd, state, h):
     """(q, qd, a) at t_{n+1} from the new accelerations and the state at t_n."""
     am, af, gamma, beta = method.coefficients()
@@ -174,10 +210,10 @@ def _fd_steps(x):
     return 1e-5 * (1.0 + jnp.abs(x))
 
 
-def _newton(x0, J0inv, p, method):
+def _newton(x0, J0inv, p, method, active=True):
     """Solve _residual(x, p) = 0 from x0 by Newton with the iteration matrix J0inv reused
     while it contracts well (refreshed otherwise). Returns (x, Jinv, converged,
-    residual evaluations).
+    residual evaluations); with `active` False, (x0, J0inv, True, 0) without iterating.
 
     Every iteration evaluates the residual once, at one point: the Newton iterate, or,
     while the matrix is refreshed, the iterate moved along one coordinate (one column of
@@ -236,7 +272,7 @@ def _newton(x0, J0inv, p, method):
         k=jnp.asarray(0),
         evals=jnp.asarray(0),
         size_prev=jnp.asarray(jnp.inf, dtype=x0.dtype),
-        done=jnp.asarray(False),
+        done=~jnp.asarray(active),
         refresh=~jnp.all(jnp.isfinite(J0inv)),
     )
     out = jax.lax.while_loop(cond, body, init)
@@ -245,57 +281,68 @@ def _newton(x0, J0inv, p, method):
 
 
 # The root's derivative is that of the implicit-function theorem with the exact Jacobian J
-# at the root, dx = -J^-1 dF/dp dp, never that of the Newton iterations. Forward mode (the
-# "lax" loop) gets it as a custom JVP; reverse mode (the checkpointed loop) as a custom
-# VJP, p_bar = -(dF/dp)^T J^-T x_bar: the backward pass then neither repeats Newton nor
-# linearises and transposes a JVP (jax.grad through a 2000-step run: 5.8 -> 4.4 s). The
-# transposed solve refines Newton's iteration matrix instead of building the exact
+# at the root, dx = -J^-1 dF/dp dp, never that of the Newton iterations (Newton runs on
+# values without gradients). `_implicit(x, Jinv, p, method)` returns the root x that Newton
+# found and carries that derivative: forward mode (the "lax" loop) as a custom JVP, reverse
+# mode (the checkpointed loop) as a custom VJP, p_bar = -(dF/dp)^T J^-T x_bar. The
+# transposed solve refines Newton's iteration matrix Jinv instead of building the exact
 # Jacobian (N jvps: 0.6-0.8 ms a step at N = 18, against ~50 us per refinement), 1e-10
 # relative: jax.grad of the 2000-step spin-up loss 2.9 -> 1.8 s, same gradient to 1e-14.
+# Because the root enters as a value, the backward pass never repeats Newton (see
+# `integrate`: each step's root is solved one loop iteration ahead).
+
+
+def _no_grad(tree):
+    return jax.tree.map(lambda x: jax.lax.stop_gradient(x) if eqx.is_inexact_array(x) else x, tree)
 
 
 @eqx.filter_custom_jvp
-def _root_jvp(x0, J0inv, p, method):
-    return _newton(x0, J0inv, p, method)
+def _implicit_jvp(x, Jinv, p, method):
+    return x
 
 
-@_root_jvp.def_jvp
-def _root_jvp_rule(primals, tangents):
-    x0, J0inv, p, method = primals
+@_implicit_jvp.def_jvp
+def _implicit_jvp_rule(primals, tangents):
+    x, Jinv, p, method = primals
     _, _, dp, dmethod = tangents
-    x, Jinv, ok, k = _newton(x0, J0inv, p, method)
     # exact Jacobian: under jax.jacfwd the rule is batched over the tangents, where a
     # refinement (as in reverse mode) would run to the slowest of them
     J = jax.jacfwd(lambda x_: _residual(x_, p, method))(x)
     _, dF = eqx.filter_jvp(lambda p_, m_: _residual(x, p_, m_), (p, method), (dp, dmethod))
-    dx = -jnp.linalg.solve(J, dF)
-    return (x, Jinv, ok, k), (dx, jnp.zeros_like(Jinv), None, None)
+    return x, -jnp.linalg.solve(J, dF)
 
 
 @eqx.filter_custom_vjp
-def _root_vjp(p_method, x0, J0inv):
-    return _newton(x0, J0inv, *p_method)
+def _implicit_vjp(p_method, x, Jinv):
+    return x
 
 
-@_root_vjp.def_fwd
-def _root_vjp_fwd(perturbed, p_method, x0, J0inv):
-    out = _newton(x0, J0inv, *p_method)
-    return out, (out[0], out[1])  # the root and Newton's iteration matrix there
+@_implicit_vjp.def_fwd
+def _implicit_vjp_fwd(perturbed, p_method, x, Jinv):
+    return x, None
 
 
-@_root_vjp.def_bwd
-def _root_vjp_bwd(res, grad_obj, perturbed, p_method, x0, J0inv):
-    x, Jinv = res
-    x_bar = grad_obj[0]
-    if x_bar is None:
-        return jax.tree.map(lambda _: None, p_method)
+@_implicit_vjp.def_bwd
+def _implicit_vjp_bwd(res, x_bar, perturbed, p_method, x, Jinv):
     diff, static = eqx.partition(p_method, perturbed)
     # one linearisation of the residual at the root serves the transposed solve (x part)
     # and the parameters' cotangents (d part)
     _, vjp = jax.vjp(lambda x_, d: _residual(x_, *eqx.combine(d, static)), x, diff)
     exact_JT = lambda: jax.jacfwd(lambda x_: _residual(x_, *p_method))(x).T
     w = _refined_solve(lambda w_: vjp(w_)[0], Jinv.T, x_bar, exact_JT, p_method[1])
-    return jax.tree.map(lambda g: -g, vjp(w)[1])
+    # no cotangent (a masked step, whose point may be anything): none from it, not 0 * inf
+    some = jnp.any(x_bar != 0)
+    return jax.tree.map(lambda g: jnp.where(some, -g, 0.0), vjp(w)[1])
+
+
+def _implicit(x, Jinv, p, method):
+    """The root `x` of ``_residual(., p, method) = 0`` (found by `_newton`, whose matrix at
+    the root is `Jinv`), differentiable in p by the implicit-function theorem in the mode
+    that `method.loop` allows; no derivative flows into x or Jinv."""
+    x, Jinv = jax.lax.stop_gradient((x, Jinv))
+    if method.loop == "lax":
+        return _implicit_jvp(x, Jinv, p, method)
+    return _implicit_vjp((p, method), x, Jinv)
 
 
 # the solves of the derivatives: refined until the correction is below _REFINE_RTOL |w|
@@ -310,13 +357,13 @@ def _refined_solve(apply_A, P, b, exact_A, method: GeneralizedAlpha):
 
     Iterative refinement, w <- w + P (b - A w), contracts at Newton's own rate (I - P A has
     the spectrum of Newton's iteration matrix I - Jinv J, transposed or not), which Newton
-    keeps below 0.25 by refreshing the matrix: a few jvps or vjps (about six at 1e-10 on
-    the spin-up beam) replace the exact N x N Jacobian (N jvps). If the corrections do not
+    keeps below 0.25 by refreshing the matrix: a few vjps (about six at 1e-10 on the spin-up
+    beam) replace the exact N x N Jacobian (N jvps). If the corrections do not
     fall below `_REFINE_RTOL` |w| within `_REFINE_MAX_STEPS`, or P is missing (NaN), the
     exact matrix `exact_A()` is solved instead (always with `method.derivative_solve`
-    "exact")."""
+    "exact"). b = 0 gives w = 0 without a solve."""
     if method.derivative_solve == "exact":
-        return jnp.linalg.solve(exact_A(), b)
+        return jnp.where(jnp.any(b != 0), jnp.linalg.solve(exact_A(), b), 0.0)
 
     def small(dw, w):
         return jnp.max(jnp.abs(dw)) <= _REFINE_RTOL * jnp.max(jnp.abs(w))
@@ -330,34 +377,16 @@ def _refined_solve(apply_A, P, b, exact_A, method: GeneralizedAlpha):
         return w_new, small(w_new - w, w_new) | ~jnp.all(jnp.isfinite(w_new)), k + 1
 
     usable = jnp.all(jnp.isfinite(P))
-    w0 = jnp.where(usable, jnp.where(usable, P, 0.0) @ b, 0.0)
-    w, stop, _ = jax.lax.while_loop(cond, body, (w0, ~usable, jnp.asarray(0)))
-    good = usable & stop & jnp.all(jnp.isfinite(w))
+    zero = ~jnp.any(b != 0)  # (a step without cotangent, e.g. a masked one): w = 0
+    w0 = jnp.where(usable, P, 0.0) @ b
+    w, stop, _ = jax.lax.while_loop(cond, body, (w0, ~usable | zero, jnp.asarray(0)))
+    w = jnp.where(zero, 0.0, w)
+    good = (usable & stop & jnp.all(jnp.isfinite(w))) | zero
     # the fallback as a loop of at most one pass, not a lax.cond: under jax.vmap (batched
     # gradients) a cond evaluates both branches for every member, a loop only runs when
     # some member needs it
     fallback = lambda c: (jnp.linalg.solve(exact_A(), b), jnp.asarray(False))
     return jax.lax.while_loop(lambda c: c[1], fallback, (w, ~good))[0]
-
-
-def _root(x0, J0inv, p, method):
-    """(x, Jinv, converged, residual evaluations) of `_newton`, differentiable by the
-    implicit-function theorem in the mode that `method.loop` allows."""
-    if method.loop == "lax":
-        return _root_jvp(x0, J0inv, p, method)
-    # the root does not depend on the initial guess: no derivative flows through x0
-    return _root_vjp((p, method), jax.lax.stop_gradient(x0), J0inv)
-
-
-def _newton_step(model, method: GeneralizedAlpha, state_n, Jinv, h, t1, x0):
-    """One step from (q, qd, qdd, a, lam) at t_n to t1 = t_n + h, Newton starting from the
-    guess x0 of (q_ddot, lambda) at t1: returns the new tuple, the iteration matrix to
-    reuse, whether Newton converged and how many residuals it evaluated."""
-    n = model.n_coords
-    x, Jinv, ok, k = _root(x0, jax.lax.stop_gradient(Jinv), (model, state_n, h, t1), method)
-    qdd, lam = x[:n], x[n:]
-    q, qd, a = _kinematics(method, qdd, state_n, h)
-    return (q, qd, qdd, a, lam), Jinv, ok, k
 
 
 def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monitors):
@@ -369,6 +398,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
     """
     from ..simulate import _momentum_jump  # the same impulsive restart as the ODE route
 
+    model = model.with_constants()
     n = model.n_coords
     _, _, _, beta = method.coefficients()
     t0, t_final = bounds[0], bounds[-1]
@@ -395,13 +425,31 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
     ys0 = jnp.where((ts <= t0 + eps)[:, None], y_init[None, :], jnp.inf)
     izero = jnp.zeros((), dtype=jnp.int64 if jax.config.jax_enable_x64 else jnp.int32)
     success = jnp.asarray(RESULTS.successful._value, dtype=jnp.int32)
+    N = n + model.n_constraints
+    h0 = jnp.asarray(method.dt, dtype=y0.dtype)
+    # Each loop iteration finishes the step solved by the previous one (its root is part
+    # of the loop state), then solves the next step's root by Newton, without gradients.
+    # The derivative of a step is that of `_implicit` at the stored root, so the reverse
+    # pass, which re-runs each iteration from its checkpoint, never repeats Newton: the
+    # Newton of the next step only feeds the (unused) primal output. The first iteration
+    # has no step to finish (`pending["valid"]` False), so a run of k steps is k + 1
+    # iterations.
+    pending0 = dict(
+        valid=jnp.asarray(False),
+        init=jnp.asarray(False),
+        h=h0,
+        t1=t0 + h0,
+        x=jnp.zeros(N, dtype=y0.dtype),
+        Jinv=jnp.full((N, N), jnp.nan, dtype=y0.dtype),
+        ok=jnp.asarray(False),
+        evals=izero,
+    )
     carry0 = dict(
         t=t0,
-        h=jnp.asarray(method.dt, dtype=y0.dtype),
-        h_last=jnp.asarray(method.dt, dtype=y0.dtype),  # the step of the last solve
+        h=h0,
+        h_last=h0,  # the step of the last solve
         state=(q0, qd0, qdd0, qdd0, lam0),
-        Jinv=jnp.full((n + model.n_constraints,) * 2, jnp.nan, dtype=y0.dtype),
-        x_rate=jnp.zeros(n + model.n_constraints, dtype=y0.dtype),
+        x_rate=jnp.zeros(N, dtype=y0.dtype),
         ys=ys0,
         result=success,
         steps=izero,
@@ -409,12 +457,14 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         rejected=izero,
         evals=izero,
         init=jnp.asarray(open_tree),
+        pending=pending0,
     )
 
     def cond(c):
-        return (c["t"] < t_final - eps) & (c["result"] == success)
+        return (c["pending"]["valid"] | (c["t"] < t_final - eps)) & (c["result"] == success)
 
-    def body(c):
+    def start(c, Jinv):
+        """The next step from c: its time, step and root (Newton, no gradients)."""
         t, h = c["t"], c["h"]
         nxt = jnp.min(jnp.where(stops > t + eps, stops, jnp.inf))
         gap = nxt - t
@@ -422,11 +472,21 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         t1 = jnp.where(h_eff == gap, nxt, t + h_eff)
         init = c["init"]  # an h = 0 solve for the consistent accelerations at t
         h_eff, t1 = jnp.where(init, 0.0, h_eff), jnp.where(init, t, t1)
+        active = (t < t_final - eps) & (c["result"] == success)
         # Newton starts from (q_ddot, lambda) extrapolated linearly from the last two steps
         x_n = jnp.concatenate([c["state"][2], c["state"][4]])
         x0 = x_n + h_eff * c["x_rate"]
-        new, Jinv, ok, evals = _newton_step(model, method, c["state"], c["Jinv"], h_eff, t1, x0)
-        q, qd, qdd, a, lam = new
+        p = _no_grad((model, c["state"], h_eff, t1))
+        x, Jinv, ok, evals = _newton(*_no_grad((x0, Jinv)), p, _no_grad(method), active)
+        return dict(valid=active, init=init, h=h_eff, t1=t1, x=x, Jinv=Jinv, ok=ok, evals=evals)
+
+    def finish(c):
+        """c after the pending step (accepted or rejected), and the matrix to reuse."""
+        t, h, pd = c["t"], c["h"], c["pending"]
+        valid, init, h_eff, t1, ok = pd["valid"], pd["init"], pd["h"], pd["t1"], pd["ok"]
+        x = _implicit(pd["x"], pd["Jinv"], (model, c["state"], h_eff, t1), method)
+        q, qd, a = _kinematics(method, x[:n], c["state"], h_eff)
+        qdd, lam = x[:n], x[n:]
         a = jnp.where(init, qdd, a)
         if method.adaptive:
             err_q = h_eff**2 * jnp.abs(beta - 1.0 / 6.0) * (a - c["state"][3])
@@ -445,10 +505,12 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
             h_next = h
             collapsed = ~ok
             failed_code = RESULTS.newton_failed._value
+        accept = accept & valid
+        collapsed = collapsed & valid
         # driver jump at t1: impulsive restart, then consistent accelerations
         at_jump = jnp.any(jnp.abs(interior - t1) <= eps) if interior.size else jnp.asarray(False)
         y_new = jnp.concatenate([q, qd])
-        at_jump = at_jump & ~init
+        at_jump = at_jump & ~init & valid
         if interior.size:
             y_jump = jax.lax.cond(at_jump, lambda: _momentum_jump(model, y_new, t1), lambda: y_new)
             q, qd = y_jump[:n], y_jump[n:]
@@ -475,41 +537,46 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
             (q, qd, qdd, a, lam),
             c["state"],
         )
-        counted = (~init).astype(izero.dtype)
+        counted = (valid & ~init).astype(izero.dtype)
         # the rate of (q_ddot, lambda) over this step, for the next step's guess (none
         # across an h = 0 solve, a jump or a rejected step)
+        x_n = jnp.concatenate([c["state"][2], c["state"][4]])
         x_new = jnp.concatenate([qdd, lam])
         smooth = accept & ~init & ~at_jump & (h_eff > 0)
         x_rate = jnp.where(smooth, (x_new - x_n) / jnp.where(smooth, h_eff, 1.0), 0.0)
-        return dict(
+        # a changed step size or a restart makes the matrix stale: refresh it then
+        reuse = valid & ok & (jnp.abs(h_eff / c["h_last"] - 1.0) < 0.5) & ~at_jump
+        new = dict(
             t=jnp.where(accept, t1, t),
-            h=h_next,
-            init=open_tree & accept & at_jump,
+            h=jnp.where(valid, h_next, h),
+            init=jnp.where(valid, open_tree & accept & at_jump, c["init"]),
             state=state,
-            # a changed step size or a restart makes the matrix stale: refresh it then
-            Jinv=jnp.where(
-                ok & (jnp.abs(h_eff / c["h_last"] - 1.0) < 0.5) & ~at_jump, Jinv, jnp.nan
-            ),
             h_last=jnp.where(accept, h_eff, c["h_last"]),
-            x_rate=x_rate if method.extrapolate else c["x_rate"],
-            evals=c["evals"] + evals,
+            x_rate=jnp.where(valid, x_rate, c["x_rate"]) if method.extrapolate else c["x_rate"],
+            evals=c["evals"] + pd["evals"],
             ys=ys,
-            result=code.astype(jnp.int32),
+            result=jnp.where(valid, code, c["result"]).astype(jnp.int32),
             steps=c["steps"] + counted,
             accepted=c["accepted"] + (accept & ~init).astype(izero.dtype),
-            rejected=c["rejected"] + (~accept).astype(izero.dtype),
+            rejected=c["rejected"] + (valid & ~accept).astype(izero.dtype),
         )
+        return new, jnp.where(reuse, pd["Jinv"], jnp.nan)
 
+    def body(c):
+        c, Jinv = finish(c)
+        return dict(c, pending=start(c, Jinv))
+
+    steps = max_steps + 1  # the first iteration only starts
     out = eqxi.while_loop(
         cond,
         body,
         carry0,
-        max_steps=max_steps,
+        max_steps=steps,
         buffers=lambda c: c["ys"],
         kind=method.loop,
         checkpoints=None
         if method.loop == "lax"
-        else method.checkpoints_for(max_steps, {k: v for k, v in carry0.items() if k != "ys"}),
+        else method.checkpoints_for(steps, {k: v for k, v in carry0.items() if k != "ys"}),
     )
     # repeated save times (ts is sorted) take the state saved at the first of them
     ys = out["ys"][jnp.searchsorted(ts, ts - eps, side="left")]

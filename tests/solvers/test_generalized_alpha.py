@@ -135,13 +135,13 @@ def test_newton_root_matches_exact_newton(model, y0):
         exact = exact - jnp.linalg.solve(jax.jacfwd(F)(exact), F(exact))
     assert float(jnp.max(jnp.abs(F(exact)))) < 1e-9
     x0 = jnp.concatenate([qdd, lam])
-    x, Jinv, ok, _ = ga._root(x0, jnp.full((x0.size,) * 2, jnp.nan), p, method)
+    x, Jinv, ok, _ = ga._newton(x0, jnp.full((x0.size,) * 2, jnp.nan), p, method)
     assert bool(ok)
     np.testing.assert_allclose(x, exact, rtol=1e-7, atol=1e-7)
     J0 = jax.jacfwd(F)(x0)
     # forward differences: round-off of the 1/(beta h^2)-scaled constraint rows, ~1e-7
     assert float(jnp.linalg.norm(jnp.linalg.inv(Jinv) - J0) / jnp.linalg.norm(J0)) < 1e-6
-    x2, _, ok2, evals = ga._root(x, Jinv, p, method)
+    x2, _, ok2, evals = ga._newton(x, Jinv, p, method)
     assert bool(ok2) and int(evals) == 1
     np.testing.assert_allclose(x2, exact, rtol=1e-7, atol=1e-7)
 
@@ -214,3 +214,47 @@ def test_refined_derivative_solves_agree_with_the_exact_jacobian():
     got["vmap"] = (jax.vmap(grad["refined"])(p2), jnp.stack([grad["refined"](x) for x in p2]))
     errs = {k: float(jnp.max(jnp.abs(a - b)) / jnp.max(jnp.abs(b))) for k, (a, b) in got.items()}
     assert max(errs.values()) < 1e-9, errs
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["four-bar, closed loop", "spin-up, saves off the grid", "hub and arm, driver jump"],
+)
+def test_fixed_step_count_is_the_loops_iteration_count(case):
+    """A fixed-step run's loop is sized by `fixed_step_iterations` (a float64 replay of the
+    time grid, before the run): the count equals the steps the run takes plus its h = 0
+    solves, for save times on and off the step grid (steps split to end on them), a closed
+    loop (no h = 0 solves) and a driver jump (an impulsive restart and an h = 0 solve after
+    it); and a run given exactly that budget completes."""
+    import sys
+    from pathlib import Path
+
+    from jflex.solvers import generalized_alpha as ga
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "mbs"))
+    from mbs_models import T_JUMP, hub_and_arm
+
+    if case.startswith("four-bar"):
+        model, t1, ts, dt = four_bar(), 0.5, TS, 4e-3
+        y0 = constraints.assemble_state(model, *model.initial_state(), 0.0)
+    elif case.startswith("spin-up"):
+        model, t1, dt = jflex.examples.spin_up_beam(n_elements=1), 0.7, 0.03
+        ts, y0 = np.array([0.0, 0.05, 0.1, 0.101, 0.33, 0.7]), model.initial_state()
+    else:
+        model, t1, ts, dt = hub_and_arm(), 0.5, np.linspace(0.0, 0.5, 4), 0.01
+        y0 = model.initial_state()
+    jumps = [t for t in model.jump_times() if 0.0 < t < t1]
+    assert bool(jumps) == case.endswith("jump") and (not jumps or jumps[0] == T_JUMP)
+    open_tree = model.n_constraints == 0
+    known = ga.fixed_step_iterations(GA(dt=dt), 0.0, t1, ts, jumps, open_tree)
+    sol = jflex.simulate(model, t1, y0=y0, ts=ts, solver=GA(dt=dt), max_steps=known)
+    assert int(sol.result) == 0, sol.failure_message()
+    h0_solves = (1 + len(jumps)) if open_tree else 0
+    assert known == int(sol.stats["num_steps"]) + h0_solves
+    # saves off the grid and jumps split steps; the four-bar's saves are on it
+    split = int(sol.stats["num_steps"]) - round(t1 / dt)
+    assert split == 0 if case.startswith("four-bar") else split > 0
+    # not known before the run: adaptive steps, a traced step
+    assert ga.fixed_step_iterations(GA(dt=dt, adaptive=True), 0.0, t1, ts, [], True) is None
+    traced = jax.jit(lambda h: ga.fixed_step_iterations(GA(dt=h), 0.0, t1, ts, [], True) or 0)
+    assert int(traced(dt)) == 0
