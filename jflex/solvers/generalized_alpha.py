@@ -65,6 +65,11 @@ class GeneralizedAlpha(eqx.Module):
     - `newton_rtol`, `newton_atol`, `newton_max_steps`: Newton stops when its correction
       of (q_ddot, lambda) is below `newton_atol + newton_rtol |x|` (the residual itself has
       an h-dependent round-off floor through the 1/(beta h^2) scaling, so it is not tested).
+    - `newton_max_age`: Newton's iteration matrix is rebuilt after at most this many steps
+      (as CVODE rebuilds its Jacobian after 50), besides whenever it contracts slowly.
+      Reverse mode refines that matrix at every step, and a fresher one needs fewer
+      refinements: on the 2000-step spin-up, 100 (the default) against no limit costs the
+      forward run 8 % (N + 1 residuals per rebuild) and saves jax.grad 16 %.
     - `loop`: "checkpointed" (reverse-mode differentiable, default) or "lax"
       (forward-mode differentiable, e.g. `jax.jacfwd`).
     - `extrapolate`: start Newton from (q_ddot, lambda) extrapolated linearly from the last
@@ -91,6 +96,7 @@ class GeneralizedAlpha(eqx.Module):
     newton_rtol: float = eqx.field(default=1e-8, converter=_array)
     newton_atol: float = eqx.field(default=1e-8, converter=_array)
     newton_max_steps: int = eqx.field(static=True, default=25)
+    newton_max_age: int = eqx.field(static=True, default=100)
     loop: str = eqx.field(static=True, default="checkpointed")
     derivative_solve: str = eqx.field(static=True, default="refined")
     checkpoints: int | None = eqx.field(static=True, default=None)
@@ -105,6 +111,11 @@ class GeneralizedAlpha(eqx.Module):
             raise ValueError(f"GeneralizedAlpha: rho_inf must be in [0, 1], got {rho}")
         if not dt > 0.0:
             raise ValueError(f"GeneralizedAlpha: dt must be positive, got {dt}")
+        if not int(self.newton_max_age) >= 1:
+            raise ValueError(
+                f"GeneralizedAlpha: newton_max_age must be a positive int, got "
+                f"{self.newton_max_age}"
+            )
         if self.checkpoints is not None and not int(self.checkpoints) >= 1:
             raise ValueError(
                 f"GeneralizedAlpha: checkpoints must be a positive int, got {self.checkpoints}"
@@ -443,6 +454,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         Jinv=jnp.full((N, N), jnp.nan, dtype=y0.dtype),
         ok=jnp.asarray(False),
         evals=izero,
+        built=jnp.asarray(False),
     )
     carry0 = dict(
         t=t0,
@@ -457,6 +469,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         rejected=izero,
         evals=izero,
         init=jnp.asarray(open_tree),
+        age=izero,  # steps solved with the current iteration matrix
         pending=pending0,
     )
 
@@ -477,8 +490,19 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         x_n = jnp.concatenate([c["state"][2], c["state"][4]])
         x0 = x_n + h_eff * c["x_rate"]
         p = _no_grad((model, c["state"], h_eff, t1))
-        x, Jinv, ok, evals = _newton(*_no_grad((x0, Jinv)), p, _no_grad(method), active)
-        return dict(valid=active, init=init, h=h_eff, t1=t1, x=x, Jinv=Jinv, ok=ok, evals=evals)
+        x, J_new, ok, evals = _newton(*_no_grad((x0, Jinv)), p, _no_grad(method), active)
+        built = ~jnp.all(J_new == Jinv)  # Newton built a new matrix
+        return dict(
+            valid=active,
+            init=init,
+            h=h_eff,
+            t1=t1,
+            x=x,
+            Jinv=J_new,
+            ok=ok,
+            evals=evals,
+            built=built,
+        )
 
     def finish(c):
         """c after the pending step (accepted or rejected), and the matrix to reuse."""
@@ -544,8 +568,10 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         x_new = jnp.concatenate([qdd, lam])
         smooth = accept & ~init & ~at_jump & (h_eff > 0)
         x_rate = jnp.where(smooth, (x_new - x_n) / jnp.where(smooth, h_eff, 1.0), 0.0)
-        # a changed step size or a restart makes the matrix stale: refresh it then
+        # a changed step size, a restart or age makes the matrix stale: refresh it then
+        age = jnp.where(valid, jnp.where(pd["built"], 0, c["age"]) + 1, c["age"])
         reuse = valid & ok & (jnp.abs(h_eff / c["h_last"] - 1.0) < 0.5) & ~at_jump
+        reuse = reuse & (age < method.newton_max_age)
         new = dict(
             t=jnp.where(accept, t1, t),
             h=jnp.where(valid, h_next, h),
@@ -559,6 +585,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
             steps=c["steps"] + counted,
             accepted=c["accepted"] + (accept & ~init).astype(izero.dtype),
             rejected=c["rejected"] + (valid & ~accept).astype(izero.dtype),
+            age=age,
         )
         return new, jnp.where(reuse, pd["Jinv"], jnp.nan)
 

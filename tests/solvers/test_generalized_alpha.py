@@ -146,20 +146,32 @@ def test_newton_root_matches_exact_newton(model, y0):
     np.testing.assert_allclose(x2, exact, rtol=1e-7, atol=1e-7)
 
 
-def test_extrapolated_newton_guess_changes_results_only_within_tolerance():
-    """Newton's start extrapolated from the last two steps (the default), against the
-    last step's accelerations, on the flexible spin-up beam over 8 s (800 steps): the same
-    trajectory to the Newton tolerance (accelerations to 1e-8 (1 + |x|)) with fewer
-    residual evaluations (measured 2216 -> 1619: the spin-up itself needs about two a
-    step either way, the free vibration after it three without extrapolation)."""
+def test_newton_start_and_matrix_age_change_results_only_within_tolerance():
+    """On the flexible spin-up beam over 8 s (800 steps), the same trajectory to the Newton
+    tolerance (accelerations to 1e-8 (1 + |x|)) from:
+    - Newton's start extrapolated from the last two steps (the default) or the last step's
+      accelerations, with the matrix kept as long as it contracts (no age limit): the
+      extrapolated start takes fewer residual evaluations (measured 2216 -> 1619: the
+      spin-up itself needs about two a step either way, the free vibration after it three
+      without extrapolation, where the stale matrix contracts slowly);
+    - the matrix rebuilt after at most 100 steps (the default): N + 1 more evaluations per
+      rebuild, of which 8 are due in 800 steps less those that fall on a rebuild Newton
+      makes anyway (measured 6: 1619 -> 1661, N = 6)."""
     model = jflex.examples.spin_up_beam(n_elements=1)
-    runs = {
-        ex: jflex.simulate(model, 8.0, n_save=81, solver=GA(dt=1e-2, extrapolate=ex))
-        for ex in (False, True)
+    configs = {
+        "default": GA(dt=1e-2),
+        "extrapolated": GA(dt=1e-2, newton_max_age=10**9),
+        "last step": GA(dt=1e-2, newton_max_age=10**9, extrapolate=False),
     }
-    np.testing.assert_allclose(runs[True].q, runs[False].q, rtol=0, atol=1e-7)
-    evals = {ex: int(r.stats["num_residual_evaluations"]) for ex, r in runs.items()}
-    assert evals[True] < 0.9 * evals[False], evals
+    runs = {k: jflex.simulate(model, 8.0, n_save=81, solver=s) for k, s in configs.items()}
+    for k in ("extrapolated", "last step"):
+        np.testing.assert_allclose(runs[k].q, runs["default"].q, rtol=0, atol=1e-7)
+    evals = {k: int(r.stats["num_residual_evaluations"]) for k, r in runs.items()}
+    assert evals["extrapolated"] < 0.9 * evals["last step"], evals
+    N = model.n_coords
+    assert evals["default"] >= evals["extrapolated"] + 5 * (N + 1), evals
+    with pytest.raises(ValueError, match="newton_max_age"):
+        GA(newton_max_age=0)
 
 
 def test_refined_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one():
