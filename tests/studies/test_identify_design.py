@@ -21,13 +21,16 @@ import numpy as np
 
 from jflex import studies
 from jflex.examples import stiff_spin_up_beam
-from jflex.solvers import Explicit
+from jflex.solvers import GeneralizedAlpha
 
 T1 = 0.4
 TS = np.linspace(0.0, T1, 21)
-SOLVER = Explicit(rtol=1e-8, atol=1e-10)
+# fixed steps (200, h = 2 ms: omega_1 h ~ 0.08 for the stiff beam's 6 Hz first mode) in
+# the forward-differentiable loop: the data come from the same solver, so the fit is
+# self-consistent (Tsit5 at rtol 1e-8 before: 163 -> 107 s for the same checks, locally)
+SOLVER = GeneralizedAlpha(dt=2e-3, loop="lax")
 TRUE = {"youngs_modulus": 7e10, "tip_mass": 2.0}
-# standard errors measured: E 3 %, tip mass 15 % (0.4 s of the lag pins the tip mass
+# standard errors measured: E 2.1 %, tip mass 15 % (0.4 s of the lag pins the tip mass
 # down less): the bounds ask that the data determine both
 BOUND = {"youngs_modulus": 0.05, "tip_mass": 0.25}
 
