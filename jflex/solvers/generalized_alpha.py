@@ -368,11 +368,11 @@ def _refined_solve(apply_A, P, b, exact_A, method: GeneralizedAlpha):
 
     Iterative refinement, w <- w + P (b - A w), contracts at Newton's own rate (I - P A has
     the spectrum of Newton's iteration matrix I - Jinv J, transposed or not), which Newton
-    keeps below 0.25 by refreshing the matrix: a few vjps (about six at 1e-10 on the spin-up
-    beam) replace the exact N x N Jacobian (N jvps). If the corrections do not
-    fall below `_REFINE_RTOL` |w| within `_REFINE_MAX_STEPS`, or P is missing (NaN), the
-    exact matrix `exact_A()` is solved instead (always with `method.derivative_solve`
-    "exact"). b = 0 gives w = 0 without a solve."""
+    keeps below 0.25 by refreshing the matrix (and after `newton_max_age` steps): a few vjps
+    (up to six at 1e-10 on the spin-up beam) replace the exact N x N Jacobian (N jvps). If
+    the corrections do not fall below `_REFINE_RTOL` |w| within `_REFINE_MAX_STEPS`, or P
+    is missing (NaN), the exact matrix `exact_A()` is solved instead (always with
+    `method.derivative_solve` "exact"). b = 0 gives w = 0 without a solve."""
     if method.derivative_solve == "exact":
         return jnp.where(jnp.any(b != 0), jnp.linalg.solve(exact_A(), b), 0.0)
 
