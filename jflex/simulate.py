@@ -211,7 +211,7 @@ def simulate(
       the index-3 form on the last.
     - `max_steps`: step budget of each integration segment (generalized-alpha: of the
       whole run; with fixed steps known before the run, the loop takes the run's own
-      step count when that is smaller).
+      step count, rounded up by at most 1/8, when that is smaller).
     - `deformation_limit`: stop when a beam's largest nodal translation exceeds this
       fraction of its length (the FFR beam's small-deformation range); None disables.
     - `stiffening_limit`: stop when a beam with the linear formulation reaches this ratio
@@ -259,11 +259,16 @@ def simulate(
         constraints.check_constraints(model, q0, t0f)
     bounds = jnp.asarray([t0f, *jumps, t1f])
     if isinstance(solver, GeneralizedAlpha):
-        # a fixed-step run's loop is sized to its steps (+ 2 for round-off in the replay)
+        # a fixed-step run's loop is sized to its steps (+ 2 for round-off in the replay),
+        # rounded up to one of 8 sizes per octave (at most 1/8 more): nearby step sizes
+        # and end times share a compilation
         known = generalized_alpha.fixed_step_iterations(
             solver, t0f, t1f, ts_np, jumps, model.n_constraints == 0
         )
-        budget = int(max_steps) if known is None else min(int(max_steps), known + 2)
+        budget = int(max_steps)
+        if known is not None:
+            q = 1 << max(0, (known + 2).bit_length() - 4)
+            budget = min(budget, -(-(known + 2) // q) * q)
         ys, y_end, result, t_end, stats = _integrate_generalized_alpha(
             model,
             jnp.concatenate([q0, qd0]),

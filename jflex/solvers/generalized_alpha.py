@@ -83,7 +83,9 @@ class GeneralizedAlpha(eqx.Module):
       `_CHECKPOINT_BYTES` (16 MB) of states, and at least equinox's ~sqrt(2 max_steps).
 
     Every step ends exactly on the save times and on the driver jumps. The float settings
-    are traced values: changing `dt` or `rho_inf` does not recompile.
+    are traced values: changing `rho_inf` does not recompile, nor does changing `dt` or the
+    end time unless the fixed-step count moves to another loop size (the count rounded up
+    to one of 8 sizes per octave, see :func:`jflex.simulate`'s `max_steps`).
     """
 
     rho_inf: float = eqx.field(default=0.8, converter=_array)

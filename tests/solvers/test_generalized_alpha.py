@@ -270,3 +270,19 @@ def test_fixed_step_count_is_the_loops_iteration_count(case):
     assert ga.fixed_step_iterations(GA(dt=dt, adaptive=True), 0.0, t1, ts, [], True) is None
     traced = jax.jit(lambda h: ga.fixed_step_iterations(GA(dt=h), 0.0, t1, ts, [], True) or 0)
     assert int(traced(dt)) == 0
+
+
+def test_nearby_step_sizes_and_end_times_share_a_compilation():
+    """The loop size a fixed-step run takes (its step count + 2, rounded up to one of 8
+    sizes per octave) is static: runs whose counts round to the same size reuse one
+    compiled program; a count in another size compiles anew."""
+    import importlib
+
+    compiled = importlib.import_module("jflex.simulate")._integrate_generalized_alpha._cached
+    model = jflex.examples.spin_up_beam(n_elements=1)
+    jflex.simulate(model, 0.7, n_save=3, solver=GA(dt=0.03))  # 25 iterations + 2 -> 28
+    n = compiled._cache_size()
+    jflex.simulate(model, 0.69, n_save=3, solver=GA(dt=0.031))  # 25 + 2 -> 28
+    assert compiled._cache_size() == n
+    jflex.simulate(model, 1.4, n_save=3, solver=GA(dt=0.03))  # 49 + 2 -> 52
+    assert compiled._cache_size() == n + 1
