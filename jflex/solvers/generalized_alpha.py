@@ -183,11 +183,19 @@ def fixed_step_iterations(method: GeneralizedAlpha, t0, t1, ts, jumps, open_tree
     while t < t1 - eps:
         while stops[i] <= t + eps:
             i += 1
-        gap = stops[i] - t
-        h_eff = gap if gap <= h * (1.0 + 1e-6) else (0.5 * gap if gap < 2.0 * h else h)
-        t = stops[i] if h_eff == gap else t + h_eff
+        t = float(_step_to(t, h, stops[i], np.where)[1])
         k += 1
     return k + ((1 + len(jumps)) if open_tree else 0)
+
+
+def _step_to(t, h, nxt, where):
+    """(step, end time) of the step from t with nominal step h toward the next stop nxt:
+    the rest of the gap if it is within h (+1e-6), half of it below 2 h (no sliver step),
+    h otherwise. `where` is jnp.where in the loop, np.where in `fixed_step_iterations`
+    (the same float64 arithmetic)."""
+    gap = nxt - t
+    h_eff = where(gap <= h * (1.0 + 1e-6), gap, where(gap < 2.0 * h, 0.5 * gap, h))
+    return h_eff, where(h_eff == gap, nxt, t + h_eff)
 
 
 def _kinematics(method: GeneralizedAlpha, qdd, state, h):
@@ -374,9 +382,9 @@ def _refined_solve(apply_A, P, b, exact_A, method: GeneralizedAlpha):
     (up to six at 1e-10 on the spin-up beam) replace the exact N x N Jacobian (N jvps). If
     the corrections do not fall below `_REFINE_RTOL` |w| within `_REFINE_MAX_STEPS`, or P
     is missing (NaN), the exact matrix `exact_A()` is solved instead (always with
-    `method.derivative_solve` "exact"). b = 0 gives w = 0 without a solve."""
+    `method.derivative_solve` "exact"). b = 0 gives w = 0 without a solve (refined)."""
     if method.derivative_solve == "exact":
-        return jnp.where(jnp.any(b != 0), jnp.linalg.solve(exact_A(), b), 0.0)
+        return jnp.linalg.solve(exact_A(), b)
 
     def small(dw, w):
         return jnp.max(jnp.abs(dw)) <= _REFINE_RTOL * jnp.max(jnp.abs(w))
@@ -482,9 +490,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         """The next step from c: its time, step and root (Newton, no gradients)."""
         t, h = c["t"], c["h"]
         nxt = jnp.min(jnp.where(stops > t + eps, stops, jnp.inf))
-        gap = nxt - t
-        h_eff = jnp.where(gap <= h * (1.0 + 1e-6), gap, jnp.where(gap < 2.0 * h, 0.5 * gap, h))
-        t1 = jnp.where(h_eff == gap, nxt, t + h_eff)
+        h_eff, t1 = _step_to(t, h, nxt, jnp.where)
         init = c["init"]  # an h = 0 solve for the consistent accelerations at t
         h_eff, t1 = jnp.where(init, 0.0, h_eff), jnp.where(init, t, t1)
         active = (t < t_final - eps) & (c["result"] == success)
