@@ -320,7 +320,7 @@ def _cmd_run(args) -> int:
 
     ex = get_example(args.example)
     params = {k: parse_value(v) for k, v in _overrides(args).items()}
-    ex.check_parameters(params)
+    ex.check_names(params)  # types and values: run_example, before anything compiles
     res = run_example(
         ex,
         params,
@@ -375,7 +375,7 @@ def _cmd_sweep(args) -> int:
     ex = get_example(args.example)
     grid, fixed = {}, {}
     raw = _overrides(args)
-    ex.check_parameters(raw)
+    ex.check_names(raw)  # the values are checked by sweep() once parsed
     for k, v in raw.items():
         try:
             vals = parse_values(v)

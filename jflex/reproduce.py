@@ -121,9 +121,10 @@ def resolve_parameters(example, params: dict | None) -> tuple[dict, dict]:
     for an unknown one, or the expected type). Returns (all parameters with defaults,
     the checked overrides)."""
     params = dict(params or {})
-    example.check_parameters(params)
+    example.check_names(params)
     defaults = {p.name: _plain_default(p.default) for p in example.parameters()}
     overrides = {k: _coerce(example.name, k, v, defaults[k]) for k, v in params.items()}
+    example.check_parameters(overrides)  # values in their domains (finite, positive, ...)
     return {**defaults, **overrides}, overrides
 
 

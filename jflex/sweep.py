@@ -234,7 +234,7 @@ def sweep(
     solver = ex.solver if solver is None else solver
     grid = {k: list(v) for k, v in grid.items()}
     fixed = dict(fixed or {})
-    ex.check_parameters({**grid, **fixed})
+    ex.check_names({**grid, **fixed})
     for k in grid:
         if k in fixed:
             raise ValueError(f"parameter {k!r} is both swept and fixed")
@@ -251,8 +251,12 @@ def sweep(
     names = list(grid)
     units = {p.name: p.unit for p in ex.parameters()}
     full_list, over_list = [], []
-    for v in var_list:
-        full, over = resolve_parameters(ex, {**fixed, **v})
+    for i, v in enumerate(var_list):
+        try:
+            full, over = resolve_parameters(ex, {**fixed, **v})
+        except ValueError as e:
+            desc = ", ".join(f"{k} = {_fmt(v[k])}" for k in names)
+            raise ValueError(f"{ex.name}: variant {i} ({desc}): {e}") from e
         full_list.append(full)
         over_list.append(over)
     t1 = float(ex.t1 if t1 is None else t1)

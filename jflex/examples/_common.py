@@ -5,20 +5,36 @@ from __future__ import annotations
 from ..fem import Beam, BeamSection
 
 BEAM_DOCS = dict(
-    length=("m", "beam length L"),
-    area=("m^2", "cross-section area A"),
-    density=("kg/m^3", "density rho"),
-    second_moment=("m^4", "second moment of area, both bending planes"),
-    second_moment_y=("m^4", "Iy = int z^2 dA (bending along z_b); overrides second_moment"),
-    second_moment_z=("m^4", "Iz = int y^2 dA (bending along y_b); overrides second_moment"),
-    torsion_constant=("m^4", "torsion constant J (default Iy + Iz)"),
-    youngs_modulus=("Pa", "Young's modulus E"),
-    shear_modulus=("Pa", "shear modulus G"),
-    n_elements=("", "number of beam elements"),
+    length=("m", "beam length L", "positive"),
+    area=("m^2", "cross-section area A", "positive"),
+    density=("kg/m^3", "density rho", "positive"),
+    second_moment=("m^4", "second moment of area, both bending planes", "positive"),
+    second_moment_y=(
+        "m^4",
+        "Iy = int z^2 dA (bending along z_b); overrides second_moment",
+        "positive",
+    ),
+    second_moment_z=(
+        "m^4",
+        "Iz = int y^2 dA (bending along y_b); overrides second_moment",
+        "positive",
+    ),
+    torsion_constant=("m^4", "torsion constant J (default Iy + Iz)", "positive"),
+    youngs_modulus=("Pa", "Young's modulus E", "positive"),
+    shear_modulus=("Pa", "shear modulus G", "positive"),
+    n_elements=("", "number of beam elements", "count"),
     formulation=("", "'nonlinear' (foreshortening) or 'linear'"),
     rotary_inertia=("", "Rayleigh (True) or Euler-Bernoulli (False) beam"),
-    damping_mass=("1/s", "Rayleigh damping a (force -(a M_ff + b K_f) q_f_dot)"),
-    damping_stiffness=("s", "Rayleigh damping b (force -(a M_ff + b K_f) q_f_dot)"),
+    damping_mass=(
+        "1/s",
+        "Rayleigh damping a (force -(a M_ff + b K_f) q_f_dot)",
+        "nonnegative",
+    ),
+    damping_stiffness=(
+        "s",
+        "Rayleigh damping b (force -(a M_ff + b K_f) q_f_dot)",
+        "nonnegative",
+    ),
 )
 
 

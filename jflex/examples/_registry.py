@@ -4,17 +4,60 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import inspect
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
+from .._checks import check_value, concrete
+
 
 @dataclasses.dataclass(frozen=True)
 class Parameter:
+    """A builder keyword: `domain` is the set its values must lie in (see
+    :data:`DOMAINS`; None: not a number, checked by the builder itself)."""
+
     name: str
     default: object
     unit: str
     doc: str
+    domain: str | None = None
+
+
+# Value sets of numeric parameters (a value None, where the default is None, means "not
+# given" and is always allowed)
+DOMAINS = {
+    "finite": "any finite number",
+    "positive": "finite and > 0",
+    "nonnegative": "finite and >= 0",
+    "count": "an integer >= 1",
+    "poisson": "Poisson's ratio, -1 < nu < 0.5",
+}
+
+
+def check_domain(who: str, name: str, value, domain: str | None) -> None:
+    """Raise ``ValueError`` naming `name` unless a concrete `value` lies in `domain`
+    (traced values pass: they are checked where the study starts)."""
+    if domain is None or value is None:
+        return
+    if domain == "count":
+        integral = isinstance(value, int | np.integer) or (
+            isinstance(value, float) and value.is_integer()
+        )
+        if isinstance(value, bool) or not integral or value < 1:
+            raise ValueError(f"{who} {name} must be an integer >= 1, got {value!r}")
+        return
+    if domain == "poisson":
+        check_value(who, name, value)
+        v = concrete(value)
+        if v is not None and not (-1.0 < float(v) < 0.5):
+            raise ValueError(
+                f"{who} {name} must be a Poisson's ratio, -1 < nu < 0.5, got {value!r}"
+            )
+        return
+    check_value(who, name, value, domain)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,11 +84,21 @@ class Example:
         out = []
         docs = getattr(self.build, "_param_docs", {})
         for p in inspect.signature(self.build).parameters.values():
-            unit, doc = docs.get(p.name, ("", ""))
-            out.append(Parameter(p.name, p.default, unit, doc))
+            unit, doc, domain = (*docs.get(p.name, ("", "")), None)[:3]
+            out.append(Parameter(p.name, p.default, unit, doc, domain))
         return out
 
     def check_parameters(self, params: dict) -> None:
+        """ValueError naming an unknown parameter (with the close name) or a concrete value
+        outside its domain; a list holds the values of a swept parameter."""
+        self.check_names(params)
+        domains = {p.name: p.domain for p in self.parameters()}
+        for k, v in params.items():
+            for x in v if isinstance(v, list) else [v]:
+                check_domain(f"example {self.name!r}: parameter", k, x, domains[k])
+
+    def check_names(self, params) -> None:
+        """ValueError naming an unknown parameter, with the close name."""
         names = [p.name for p in self.parameters()]
         for k in params:
             if k not in names:
@@ -87,11 +140,23 @@ def reference_dir() -> Path | None:
     return None
 
 
-def param_docs(**docs: tuple[str, str]):
-    """Decorator attaching (unit, description) to a builder's keyword parameters."""
+def param_docs(**docs: tuple):
+    """Decorator attaching ``(unit, description[, domain])`` to a builder's keyword
+    parameters; the builder then checks every concrete value against its domain
+    (:data:`DOMAINS`) before it builds, with a ``ValueError`` naming the parameter."""
 
     def deco(fn):
-        fn._param_docs = docs
-        return fn
+        sig = inspect.signature(fn)
+
+        @functools.wraps(fn)
+        def build(*args, **kwargs):
+            bound = sig.bind(*args, **kwargs)
+            for k, v in bound.arguments.items():
+                entry = docs.get(k, ())
+                check_domain(f"{fn.__name__}:", k, v, entry[2] if len(entry) > 2 else None)
+            return fn(*args, **kwargs)
+
+        build._param_docs = docs
+        return build
 
     return deco

@@ -12,14 +12,18 @@ from ._registry import Example, param_docs, register
 
 _DOCS = dict(
     **BEAM_DOCS,
-    tip_mass=("kg", "point mass at the tip (no rotary inertia)"),
-    hub_radius=("m", "radius of the hub (pitch joint on its rim)"),
-    gravity=("m/s^2", "gravity along -Y"),
-    omega_theta=("rad/s", "hub rate about Y from t_theta on"),
-    omega_beta=("rad/s", "pitch rate about z_b from t_beta on"),
-    t_theta=("s", "start of the hub rotation"),
-    t_beta=("s", "start of the pitch rotation"),
-    smoothing=("s", "half-width of a cosine ramp of each rate jump (0: impulsive jumps)"),
+    tip_mass=("kg", "point mass at the tip (no rotary inertia)", "nonnegative"),
+    hub_radius=("m", "radius of the hub (pitch joint on its rim)", "nonnegative"),
+    gravity=("m/s^2", "gravity along -Y", "finite"),
+    omega_theta=("rad/s", "hub rate about Y from t_theta on", "finite"),
+    omega_beta=("rad/s", "pitch rate about z_b from t_beta on", "finite"),
+    t_theta=("s", "start of the hub rotation", "nonnegative"),
+    t_beta=("s", "start of the pitch rotation", "nonnegative"),
+    smoothing=(
+        "s",
+        "half-width of a cosine ramp of each rate jump (0: impulsive jumps)",
+        "nonnegative",
+    ),
 )
 
 

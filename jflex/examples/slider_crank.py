@@ -7,6 +7,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike
 
 from .. import mbs
+from .._checks import check_value
 from ..fem import Beam, BeamSection
 from ._registry import Example, param_docs, register
 
@@ -19,6 +20,9 @@ class CrankTorque(eqx.Module):
     t_off: float = eqx.field(static=True)
 
     def __init__(self, M0: ArrayLike = 0.01, tau: ArrayLike = 0.167, t_off: float = 0.7):
+        check_value("CrankTorque:", "M0", M0)
+        check_value("CrankTorque:", "tau", tau, "positive")
+        check_value("CrankTorque:", "t_off", t_off, "nonnegative")
         self.M0 = jnp.asarray(M0, dtype=float)
         self.tau = jnp.asarray(tau, dtype=float)
         self.t_off = float(t_off)
@@ -34,20 +38,24 @@ class CrankTorque(eqx.Module):
 
 
 _DOCS = dict(
-    crank_length=("m", "crank length (ground pivot to crank pin)"),
-    rod_length=("m", "connecting-rod length (crank pin to slider)"),
-    area=("m^2", "cross-section area A of both links"),
-    second_moment=("m^4", "second moment of area I of both links (both bending planes)"),
-    torsion_constant=("m^4", "torsion constant J (default 2 I, a solid circle)"),
-    density=("kg/m^3", "density of both links"),
-    crank_modulus=("Pa", "Young's modulus of the crank"),
-    rod_modulus=("Pa", "Young's modulus of the connecting rod"),
-    poisson=("", "Poisson's ratio (shear modulus G = E / 2(1 + nu))"),
-    torque=("N m", "torque amplitude M0 of eq. 4.2"),
-    torque_time=("s", "time constant of eq. 4.2"),
-    torque_off=("s", "time at which the torque is switched off"),
-    crank_elements=("", "beam elements of the crank"),
-    rod_elements=("", "beam elements of the connecting rod"),
+    crank_length=("m", "crank length (ground pivot to crank pin)", "positive"),
+    rod_length=("m", "connecting-rod length (crank pin to slider)", "positive"),
+    area=("m^2", "cross-section area A of both links", "positive"),
+    second_moment=(
+        "m^4",
+        "second moment of area I of both links (both bending planes)",
+        "positive",
+    ),
+    torsion_constant=("m^4", "torsion constant J (default 2 I, a solid circle)", "positive"),
+    density=("kg/m^3", "density of both links", "positive"),
+    crank_modulus=("Pa", "Young's modulus of the crank", "positive"),
+    rod_modulus=("Pa", "Young's modulus of the connecting rod", "positive"),
+    poisson=("", "Poisson's ratio (shear modulus G = E / 2(1 + nu))", "poisson"),
+    torque=("N m", "torque amplitude M0 of eq. 4.2", "finite"),
+    torque_time=("s", "time constant of eq. 4.2", "positive"),
+    torque_off=("s", "time at which the torque is switched off", "nonnegative"),
+    crank_elements=("", "beam elements of the crank", "count"),
+    rod_elements=("", "beam elements of the connecting rod", "count"),
     formulation=("", "'nonlinear' (foreshortening) or 'linear'"),
     rotary_inertia=("", "Rayleigh (True) or Euler-Bernoulli (False) beams"),
 )

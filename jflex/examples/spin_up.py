@@ -12,11 +12,11 @@ from ._registry import Example, param_docs, register
 
 _DOCS = dict(
     **BEAM_DOCS,
-    omega_s=("rad/s", "final hub rate"),
-    T_s=("s", "spin-up time"),
-    hub_radius=("m", "distance of the beam root from the hub axis"),
-    tip_mass=("kg", "point mass at the tip (0: none)"),
-    gravity=("m/s^2", "gravity along -Z, out of the plane of rotation"),
+    omega_s=("rad/s", "final hub rate", "finite"),
+    T_s=("s", "spin-up time", "positive"),
+    hub_radius=("m", "distance of the beam root from the hub axis", "nonnegative"),
+    tip_mass=("kg", "point mass at the tip (0: none)", "nonnegative"),
+    gravity=("m/s^2", "gravity along -Z, out of the plane of rotation", "finite"),
 )
 
 

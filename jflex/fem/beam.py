@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .._checks import check_value
 from .._math import rot_123
 from . import ffr, structured
 from .quadrature import gauss_legendre
@@ -120,11 +121,7 @@ class Beam(eqx.Module):
             )
         gauss_legendre(quadrature_order)
         for name, val in (("damping_mass", damping_mass), ("damping_stiffness", damping_stiffness)):
-            try:
-                if float(val) < 0:
-                    raise ValueError(f"Beam: {name} must be >= 0, got {val}")
-            except TypeError:
-                pass
+            check_value("Beam:", name, val, "nonnegative")
         self.length = jnp.asarray(length, dtype=float)
         self.sections = sections
         self.damping_mass = jnp.asarray(damping_mass, dtype=float)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, ArrayLike, Float
+
+from .._checks import check_value
 
 _FIELDS = {
     "E": "Young's modulus E [Pa]",
@@ -19,17 +20,9 @@ _FIELDS = {
 
 
 def check_positive(name: str, value, what: str = "") -> None:
-    """Raise ``ValueError`` naming ``name`` if a concrete ``value`` is not finite and > 0.
-
-    Traced values (inside jit/vmap/grad) cannot be checked at build time and pass.
-    """
-    try:
-        arr = np.asarray(value, dtype=float)
-    except Exception:  # a tracer: checked by the caller at build time instead
-        return
-    if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
-        label = f"{what} " if what else ""
-        raise ValueError(f"{label}{name} must be finite and positive, got {value!r}")
+    """Raise ``ValueError`` naming ``name`` unless a concrete ``value`` is a finite, positive
+    scalar. Traced values (inside jit/vmap/grad) cannot be checked at build time and pass."""
+    check_value(what, name, value, "positive")
 
 
 class BeamSection(eqx.Module):

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .._checks import check_value
 from ..fem import ffr, structured
 from ..fem.beam import Beam
 from .marker import Frame
@@ -93,12 +94,10 @@ class RigidBody(AbstractBody):
         com: ArrayLike = (0.0, 0.0, 0.0),
         markers: Mapping[str, Frame | ArrayLike] | None = None,
     ):
-        try:
-            m = float(mass)
-            if not np.isfinite(m) or m < 0.0:
-                raise ValueError(f"rigid body {name!r}: mass must be finite and >= 0, got {mass!r}")
-        except TypeError:
-            pass
+        who = f"rigid body {name!r}:"
+        check_value(who, "mass", mass, "nonnegative")
+        check_value(who, "com", com, shape=(3,))
+        check_value(who, "inertia", inertia, shape=None)
         inertia = jnp.asarray(inertia, dtype=float)
         if inertia.shape == (3,):
             inertia = jnp.diag(inertia)
@@ -113,7 +112,7 @@ class RigidBody(AbstractBody):
         self.name = name
         self.mass = jnp.asarray(mass, dtype=float)
         self.inertia_com = inertia
-        self.com = jnp.asarray(com, dtype=float).reshape(3)
+        self.com = jnp.asarray(com, dtype=float)
         self.markers = {
             k: (v if isinstance(v, Frame) else Frame(v)) for k, v in (markers or {}).items()
         }

@@ -14,6 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .._checks import check_value
+
 
 class SpinUp(eqx.Module):
     """Hub angle of the spin-up manoeuvre (paper eq. 4.1) [rad].
@@ -26,6 +28,8 @@ class SpinUp(eqx.Module):
     T_s: Float[Array, ""]
 
     def __init__(self, omega_s: ArrayLike = 6.0, T_s: ArrayLike = 15.0):
+        check_value("SpinUp:", "omega_s", omega_s)
+        check_value("SpinUp:", "T_s", T_s, "positive")
         self.omega_s = jnp.asarray(omega_s, dtype=float)
         self.T_s = jnp.asarray(T_s, dtype=float)
 
@@ -59,12 +63,16 @@ class RateSteps(eqx.Module):
     smoothing: float = eqx.field(static=True)
 
     def __init__(self, times: Sequence[float], rates: ArrayLike, smoothing: float = 0.0):
+        check_value("RateSteps:", "times", times, shape=None)
+        check_value("RateSteps:", "rates", rates, shape=None)
+        check_value("RateSteps:", "smoothing", smoothing, "nonnegative")
         self.times = tuple(float(t) for t in np.atleast_1d(times))
         self.rates = jnp.atleast_1d(jnp.asarray(rates, dtype=float))
         if self.rates.shape != (len(self.times),):
-            raise ValueError("RateSteps: one rate step per time")
-        if smoothing < 0:
-            raise ValueError(f"RateSteps: smoothing must be >= 0, got {smoothing}")
+            raise ValueError(
+                f"RateSteps: one rate step per time, got {len(self.times)} times and rates of "
+                f"shape {self.rates.shape}"
+            )
         self.smoothing = float(smoothing)
 
     @property
@@ -91,8 +99,10 @@ class PointForce(eqx.Module):
     def __init__(self, name: str, marker: str, force, frame: str = "global"):
         if frame not in ("global", "marker"):
             raise ValueError(f"load {name!r}: frame must be 'global' or 'marker', got {frame!r}")
+        if not callable(force):
+            check_value(f"load {name!r}:", "force", force, shape=(3,))
         self.name, self.marker, self.frame = name, marker, frame
-        self.force = force if callable(force) else jnp.asarray(force, dtype=float).reshape(3)
+        self.force = force if callable(force) else jnp.asarray(force, dtype=float)
 
     def value(self, t):
         return jnp.asarray(self.force(t) if callable(self.force) else self.force, dtype=float)

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .._checks import check_value
 from .._math import axis_angle, rotvec
 
 
@@ -268,6 +269,7 @@ class Joint(eqx.Module):
         n = motion.n_coords
 
         def vec(x, what):
+            check_value(f"{who}:", what, x, shape=None)
             a = jnp.asarray(x, dtype=float)
             a = jnp.broadcast_to(a, (n,)) if a.ndim == 0 else a
             if a.shape != (n,):

@@ -7,6 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .._checks import check_value
+
 
 class Frame(eqx.Module):
     """A frame fixed on a rigid body (or the ground): `position` [m] (3,) and `rotation`
@@ -16,8 +18,10 @@ class Frame(eqx.Module):
     rotation: Float[Array, "3 3"]
 
     def __init__(self, position: ArrayLike = (0.0, 0.0, 0.0), rotation: ArrayLike | None = None):
-        self.position = jnp.asarray(position, dtype=float).reshape(3)
+        check_value("Frame:", "position", position, shape=(3,))
         rot = np.eye(3) if rotation is None else rotation
+        check_value("Frame:", "rotation", rot, shape=(3, 3))
+        self.position = jnp.asarray(position, dtype=float)
         self.rotation = jnp.asarray(rot, dtype=float).reshape(3, 3)
 
 

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .._checks import check_value
 from .body import AbstractBody, FlexibleBody
 from .driver import PointForce
 from .joint import Joint
@@ -202,7 +203,8 @@ class Model(eqx.Module):
         self.joints = tuple(joints[k] for k in order)
         self.cut_joints = tuple(joints[k] for k in cuts)
         self.loads = loads
-        self.gravity = jnp.asarray(gravity, dtype=float).reshape(3)
+        check_value("Model:", "gravity", gravity, shape=(3,))
+        self.gravity = jnp.asarray(gravity, dtype=float)
         self.topology = Topology(
             body_names=tuple(names),
             parent_body=tuple(ends[k][0] for k in order),

@@ -58,9 +58,9 @@ def test_inconsistent_sections_and_fractions():
 def test_bad_quadrature_and_damping():
     with pytest.raises(ValueError, match="quadrature order"):
         Beam(1.0, fat_section(), 2, quadrature_order=0)
-    with pytest.raises(ValueError, match="damping_mass must be >= 0"):
+    with pytest.raises(ValueError, match="damping_mass must be finite and >= 0"):
         Beam(1.0, fat_section(), 2, damping_mass=-1.0)
-    with pytest.raises(ValueError, match="damping_stiffness must be >= 0"):
+    with pytest.raises(ValueError, match="damping_stiffness must be finite and >= 0"):
         Beam(1.0, fat_section(), 2, damping_stiffness=-1e-3)
 
 

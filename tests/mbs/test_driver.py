@@ -119,7 +119,7 @@ def test_rate_steps_with_smoothing(d):
 def test_driver_and_load_errors():
     with pytest.raises(ValueError, match="RateSteps: one rate step per time"):
         mbs.RateSteps((0.1, 0.2), (1.0,))
-    with pytest.raises(ValueError, match="RateSteps: smoothing must be >= 0"):
+    with pytest.raises(ValueError, match="RateSteps: smoothing must be finite and >= 0"):
         mbs.RateSteps((0.1,), (1.0,), smoothing=-0.1)
 
 
