@@ -87,7 +87,10 @@ def test_list_prints_parameters_units_defaults(capsys):
         (["run", "spin-up", "--set", "rotary_inertia=3"], "expects true or false"),
         (["run", "spin-up", "--set", "n_elements=2.5"], "expects an integer"),
         (["run", "spin-up", "--set", "length=-1", "--elements", "1"], "length"),
-        (["run", "spin-up", "--set", "density=0", "--elements", "1"], "parameter density must be finite and positive"),
+        (
+            ["run", "spin-up", "--set", "density=0", "--elements", "1"],
+            "parameter density must be finite and positive",
+        ),
         (["run", "spin-up", "--set", "length"], "expected name=value"),
         (["run", "spin-up", "--elements", "0"], "--elements"),
         (["run", "spin-up", "--formulation", "quadratic"], "invalid choice"),
