@@ -143,13 +143,24 @@ def reference_applies(example, overrides: dict) -> bool:
     return all(k in MODEL_CHOICES or _same(v, defaults[k]) for k, v in overrides.items())
 
 
+# Save times of one run at most (each saves the whole state: 10^7 times of a 5-element
+# beam's 78 states are 6 GB)
+MAX_SAVE_TIMES = 10**7
+
+
 def save_times(t1: float, dt: float, t0: float = 0.0) -> np.ndarray:
     """Save times t0, t0 + dt, ..., t1 (t1 included even when not a multiple of dt)."""
     if not (dt > 0 and math.isfinite(dt)):
         raise ValueError(f"dt must be positive, got {dt}")
-    if not t1 > t0:
-        raise ValueError(f"t1 must be greater than {t0}, got {t1}")
+    if not (t1 > t0 and math.isfinite(t1)):
+        raise ValueError(f"t1 must be a finite time greater than {t0}, got {t1}")
     n = int(math.floor((t1 - t0) / dt + 1e-9))
+    if n + 1 > MAX_SAVE_TIMES:
+        raise ValueError(
+            f"t1 = {t1:g} s saved every dt = {dt:g} s is {n + 1:.3g} save times (more than "
+            f"{MAX_SAVE_TIMES:.0e}, {8 * (n + 1) / 2**30:.3g} GiB for the times alone): "
+            "raise the save spacing (--dt) or shorten the run (--t1)"
+        )
     ts = t0 + np.arange(n + 1) * dt
     ts = np.round(ts, 12)
     ts = ts[ts <= t1]
@@ -420,6 +431,10 @@ def run_example(
     sim_kw = {}
     if max_steps is not None:
         sim_kw["max_steps"] = int(max_steps)
+    if out is not None:
+        existing = R.check_output_folder(out, (f"{stem}.*", f"{stem}_vtk"))
+        if existing:
+            log(R.describe_replaced(out, existing))
 
     _CompileTimer.ensure()
     log(f"{stem}: building the model and its initial state")
@@ -783,6 +798,9 @@ def reproduce(
     cases = CASES if cases is None else tuple(cases)
     stream = sys.stderr if stream is None else stream
     log = _log_to(stream)
+    existing = R.check_output_folder(out, ("REPORT.md", *(f"{c.name}.*" for c in cases)))
+    if existing:
+        log(R.describe_replaced(out, existing))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()

@@ -17,12 +17,15 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 __all__ = [
+    "check_output_folder",
     "columns_to_numpy",
     "valid_rows",
     "write_csv",
@@ -37,6 +40,45 @@ __all__ = [
     "compare",
     "format_value",
 ]
+
+
+def check_output_folder(out: str | Path, patterns: tuple[str, ...] = ()) -> list[Path]:
+    """Check, before anything is computed, that results can be written to the folder `out`
+    (created later if missing); returns the files and folders in it that match the glob
+    `patterns` (results that a run will replace).
+
+    Raises ``ValueError`` naming the path when `out` is an existing file, or when it (or
+    its nearest existing parent, where it would be created) is not a writable folder.
+    """
+    out = Path(out).expanduser()
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output folder {str(out)!r} is an existing file, not a folder")
+    base = out
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        raise ValueError(f"cannot create the output folder {str(out)!r}: {str(base)!r} is a file")
+    try:  # os.access says yes to root on a read-only file system: try it
+        with tempfile.TemporaryFile(dir=base):
+            pass
+    except OSError as e:
+        where = "" if base == out else f" (its parent {str(base)!r} is not writable)"
+        raise ValueError(
+            f"cannot write to the output folder {str(out)!r}{where}: {e.strerror or e}"
+        ) from None
+    if base != out or not os.listdir(out):
+        return []
+    found = {p for pat in patterns for p in out.glob(pat)}
+    return sorted(found)
+
+
+def describe_replaced(out: str | Path, existing: list[Path], limit: int = 4) -> str:
+    """A log line saying which earlier results in `out` a run replaces."""
+    names = [p.name + ("/" if p.is_dir() else "") for p in existing]
+    shown = ", ".join(names[:limit]) + (
+        f" and {len(names) - limit} more" if len(names) > limit else ""
+    )
+    return f"{out}: replacing {len(names)} earlier result file{'s' if len(names) != 1 else ''} ({shown})"
 
 
 def columns_to_numpy(columns: Mapping) -> dict[str, np.ndarray]:

@@ -268,6 +268,11 @@ def sweep(
     solver_obj = make_solver(solver, method, rtol, atol)
     if batch_size is not None and int(batch_size) < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    stem = stem or f"{ex.name}-sweep"
+    if out is not None:
+        existing = R.check_output_folder(out, (f"{stem}-*", f"{stem}.*"))
+        if existing:
+            log(R.describe_replaced(out, existing))
 
     # build every variant (concrete values: the builders' checks apply), group by structure
     t = time.perf_counter()
@@ -342,7 +347,6 @@ def sweep(
                 outs[name][i, bad] = np.nan
     files: dict = {}
     records = []
-    stem = stem or f"{ex.name}-sweep"
     width = max(3, len(str(n - 1)))
     for i in range(n):
         cols = {"t": ts, **{k: outs[k][i] for k in out_names}}

@@ -101,3 +101,13 @@ def terms_by_points(beam: Beam, A, omega, q, qd):
 def arrays(p: dict) -> dict:
     """A parameter dict with every value a float64 JAX array (traced, not static)."""
     return {k: jnp.asarray(v, dtype=float) for k, v in p.items()}
+
+
+# the smallest model of each registered example, and the numeric parameter domains
+SMALL_EXAMPLES = {
+    "spin-up": {"n_elements": 1},
+    "spin-up-stiff": {"n_elements": 1},
+    "spatial-manipulator": {"n_elements": 1},
+    "slider-crank": {"crank_elements": 1, "rod_elements": 1},
+}
+NUMERIC_DOMAINS = ("finite", "positive", "nonnegative", "poisson")

@@ -92,6 +92,17 @@ def test_list_prints_parameters_units_defaults(capsys):
             "parameter density must be finite and positive",
         ),
         (["run", "spin-up", "--set", "length"], "expected name=value"),
+        (
+            ["run", "spin-up-stiff", "--elements", "1", "--t1", "0.5", "--set", "tip_mass=-5"],
+            "parameter tip_mass must be finite and >= 0, got -5.0",
+        ),
+        (["run", "spin-up-stiff", "--set", "T_s=-1"], "parameter T_s must be finite and positive"),
+        (["run", "spin-up", "--set", "damping_mass=nan"], "parameter damping_mass must be finite"),
+        (["run", "spin-up", "--set", "gravity=inf"], "parameter gravity must be finite"),
+        (["run", "slider-crank", "--set", "poisson=0.5"], "poisson must be a Poisson's ratio"),
+        (["run", "spin-up", "--t1", "1e9"], "raise the save spacing (--dt)"),
+        (["sweep", "spin-up", "--set", "omega_s=4,nan"], "omega_s must be finite, got nan"),
+        (["sweep", "spin-up", "--set", "omega_s=4,5", "--set", "T_s=0"], "T_s must be finite and"),
         (["run", "spin-up", "--elements", "0"], "--elements"),
         (["run", "spin-up", "--formulation", "quadratic"], "invalid choice"),
         (["run", "spin-up", "--t1", "-1"], "positive"),
@@ -119,6 +130,8 @@ def test_list_prints_parameters_units_defaults(capsys):
     ],
 )
 def test_bad_arguments_exit_2(argv, expected, capsys, tmp_path):
+    """Each bad request exits 2 with the culprit named, before anything is compiled or
+    written."""
     with_out = argv[0] in ("run", "sweep")
     assert cli.main([*argv, "--out", str(tmp_path)] if with_out else argv) == 2
     err = capsys.readouterr().err
@@ -436,3 +449,62 @@ def test_reproduce_with_tiny_cases(tmp_path, capsys, monkeypatch):
     )
     assert done[0].run is None and "length" in done[0].status
     assert "broken" in (tmp_path / "r3" / "REPORT.md").read_text()
+
+
+@pytest.mark.parametrize(
+    "command", [["run", "spin-up"], ["sweep", "spin-up", "--set", "omega_s=1,2"]]
+)
+def test_unusable_output_folders_exit_2_before_compiling(command, capsys, tmp_path, monkeypatch):
+    a_file = tmp_path / "results.txt"
+    a_file.write_text("not a folder")
+    compiles = _count_compiles()
+    assert cli.main([*command, "--out", str(a_file)]) == 2
+    assert "is an existing file, not a folder" in capsys.readouterr().err
+    assert cli.main([*command, "--out", str(a_file / "sub")]) == 2
+    assert f"{str(a_file)!r} is a file" in capsys.readouterr().err
+
+    def read_only(*args, **kwargs):  # root may write anywhere: stand in for a read-only folder
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr("jflex.results.tempfile.TemporaryFile", read_only)
+    assert cli.main([*command, "--out", str(tmp_path / "new")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write to the output folder" in err and "Permission denied" in err
+    assert compiles() == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.txt"]
+
+
+def test_a_run_into_a_folder_with_results_says_it_replaces_them(capsys, tmp_path):
+    args = [
+        "run",
+        "spin-up",
+        "--elements",
+        "1",
+        "--t1",
+        "0.02",
+        "--no-plot",
+        "--out",
+        str(tmp_path),
+    ]
+    assert cli.main(args) == 0
+    assert "replacing" not in capsys.readouterr().err
+    assert cli.main(args) == 0
+    err = capsys.readouterr().err
+    assert (
+        f"{tmp_path}: replacing 3 earlier result files (spin-up.csv, spin-up.json, spin-up.npz)"
+        in err
+    )
+
+
+def _count_compiles():
+    """A function returning the number of XLA compilations since this call."""
+    import jax
+
+    state = {"n": 0, "on": True}
+
+    def listen(event, duration, **kw):
+        if state["on"] and event == "/jax/core/compile/backend_compile_duration":
+            state["n"] += 1
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    return lambda: state["n"]
