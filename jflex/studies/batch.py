@@ -87,8 +87,16 @@ def sharded_map(
         lambda x: jax.make_array_from_callback(x.shape, sharding, lambda idx, x=x: x[idx]), host
     )
     out = _mapped(f, sharding)(placed)
-    if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
+    return jax.tree.map(lambda x: _gathered(x)[:n], out)
 
-        out = multihost_utils.process_allgather(out, tiled=True)
-    return jax.tree.map(lambda x: np.asarray(x)[:n], out)
+
+def _gathered(x: jax.Array) -> np.ndarray:
+    """The whole of `x` as a numpy array in this process. Shards on other processes'
+    devices come by an allgather, a collective that every process of the mesh joins (all
+    of them call :func:`sharded_map`); an array on this process's devices alone (one
+    process, or `devices` of this process only) is copied without any communication."""
+    if x.is_fully_addressable:
+        return np.asarray(x)
+    from jax.experimental import multihost_utils
+
+    return np.asarray(multihost_utils.process_allgather(x, tiled=True))
