@@ -11,7 +11,10 @@ Several hosts: start every process with :func:`jax.distributed.initialize` (its
 coordinator address, process count and id, or the cluster's environment) before any other
 JAX call; :func:`jax.devices` then lists the devices of all hosts, every process calls
 :func:`sharded_map` with the same batch, each computes its own shards, and the result is
-gathered to every process.
+gathered to every process (an allgather; CPUs use gloo, jax 0.10's
+``jax_cpu_collectives_implementation`` default). Tested with 2 processes on one machine,
+one CPU device each (tests/studies/test_distributed.py): the gathered batch equals a
+single-process ``jax.vmap`` to round-off.
 
 One CPU split into several devices (``XLA_FLAGS=--xla_force_host_platform_device_count=N``)
 is a test set-up more than a speed-up: the devices share the cores, and on a 2-core
@@ -72,7 +75,9 @@ def sharded_map(
     The batch is padded to a multiple of the device count by repeating its last member
     (results of the padding are dropped), placed with
     ``NamedSharding(mesh, P("batch"))`` and mapped by one jitted ``vmap``. Returns host
-    (numpy) arrays of the full batch in every process.
+    (numpy) arrays of the full batch in every process: when `devices` span several
+    processes, every one of them must call this with the same `f` and batch (the results
+    are allgathered); over one process's own devices no other process takes part.
     """
     devices = list(jax.devices() if devices is None else devices)
     n, nd = batch_size(batch), len(devices)
