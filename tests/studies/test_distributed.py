@@ -18,7 +18,7 @@ import numpy as np
 
 WORKER = Path(__file__).with_name("distributed_worker.py")
 ROOT = Path(__file__).resolve().parents[2]
-TIMEOUT = 240.0  # s for all 3 processes together; about 30 s on an idle 2-core machine
+TIMEOUT = 180.0  # s for all 3 processes; 68-87 s seen on a 2-core machine at load 7-11
 
 
 def _free_port() -> int:
@@ -90,9 +90,12 @@ def test_two_process_sweep_equals_vmap(tmp_path):
     assert plain.shape == (5, 6)
     # the members differ (a gather that repeated or dropped a shard would show)
     assert np.all(np.abs(np.diff(plain[:, -1])) > 0.05 * np.max(np.abs(plain)))
+    rel = 0.0
     for out in outs:
         gathered = np.load(out)
         assert gathered.shape == plain.shape
         # every member and time; the same program on the same CPU: round-off at most
         np.testing.assert_allclose(gathered, plain, rtol=1e-10, atol=1e-14)
-    print(f"2 processes + reference in {elapsed:.1f} s")
+        nz = plain != 0
+        rel = max(rel, float(np.max(np.abs(gathered - plain)[nz] / np.abs(plain[nz]))))
+    print(f"2 processes + reference in {elapsed:.1f} s, max relative difference {rel:.1e}")
