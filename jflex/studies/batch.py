@@ -11,7 +11,10 @@ Several hosts: start every process with :func:`jax.distributed.initialize` (its
 coordinator address, process count and id, or the cluster's environment) before any other
 JAX call; :func:`jax.devices` then lists the devices of all hosts, every process calls
 :func:`sharded_map` with the same batch, each computes its own shards, and the result is
-gathered to every process.
+gathered to every process (an allgather; CPUs use gloo, jax 0.10's
+``jax_cpu_collectives_implementation`` default). Tested with 2 processes on one machine,
+one CPU device each (tests/studies/test_distributed.py): the gathered batch equals a
+single-process ``jax.vmap`` to round-off.
 
 One CPU split into several devices (``XLA_FLAGS=--xla_force_host_platform_device_count=N``)
 is a test set-up more than a speed-up: the devices share the cores, and on a 2-core
@@ -72,7 +75,9 @@ def sharded_map(
     The batch is padded to a multiple of the device count by repeating its last member
     (results of the padding are dropped), placed with
     ``NamedSharding(mesh, P("batch"))`` and mapped by one jitted ``vmap``. Returns host
-    (numpy) arrays of the full batch in every process.
+    (numpy) arrays of the full batch in every process: when `devices` span several
+    processes, every one of them must call this with the same `f` and batch (the results
+    are allgathered); over one process's own devices no other process takes part.
     """
     devices = list(jax.devices() if devices is None else devices)
     n, nd = batch_size(batch), len(devices)
@@ -87,8 +92,16 @@ def sharded_map(
         lambda x: jax.make_array_from_callback(x.shape, sharding, lambda idx, x=x: x[idx]), host
     )
     out = _mapped(f, sharding)(placed)
-    if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
+    return jax.tree.map(lambda x: _gathered(x)[:n], out)
 
-        out = multihost_utils.process_allgather(out, tiled=True)
-    return jax.tree.map(lambda x: np.asarray(x)[:n], out)
+
+def _gathered(x: jax.Array) -> np.ndarray:
+    """The whole of `x` as a numpy array in this process. Shards on other processes'
+    devices come by an allgather, a collective that every process of the mesh joins (all
+    of them call :func:`sharded_map`); an array on this process's devices alone (one
+    process, or `devices` of this process only) is copied without any communication."""
+    if x.is_fully_addressable:
+        return np.asarray(x)
+    from jax.experimental import multihost_utils
+
+    return np.asarray(multihost_utils.process_allgather(x, tiled=True))
