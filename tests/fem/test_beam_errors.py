@@ -72,3 +72,21 @@ def test_marker_outside_the_beam(fraction):
         beam.locate(fraction)
     with pytest.raises(ValueError, match="outside the beam"):
         beam.marker_frame(q, fraction)
+
+
+@pytest.mark.parametrize("field", ["E", "G", "rho", "A", "Iy", "Iz", "J"])
+@pytest.mark.parametrize("value", [[7.0], [1.0, 2.0], np.ones((2, 2))])
+def test_section_fields_must_be_scalars(field, value):
+    """An array where a number belongs (e.g. ``BeamSection(E=[7e10])``, or sections built
+    from arrays of different lengths) is named at construction, not when it breaks later."""
+    with pytest.raises(ValueError, match=rf"BeamSection: {field} must be a scalar, got shape"):
+        BeamSection(**{**GOOD, field: value})
+
+
+@pytest.mark.parametrize("name", ["damping_mass", "damping_stiffness", "length"])
+@pytest.mark.parametrize("value", [math.nan, math.inf, [1.0, 2.0]])
+def test_beam_values_are_finite_scalars(name, value):
+    kwargs = {name: value} if name != "length" else {}
+    length = value if name == "length" else 1.0
+    with pytest.raises(ValueError, match=rf"Beam: {name} must be"):
+        Beam(length, fat_section(), 2, **kwargs)

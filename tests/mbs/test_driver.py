@@ -180,3 +180,27 @@ def test_simulate_restarts_with_momentum_kept():
     np.testing.assert_allclose(p_after, p_before, rtol=1e-5)
     assert abs(float(qd[2, 0] - qd[1, 0])) > 0.1 * OMEGA
     assert sol.ok and float(sol.t_end) == 0.8
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: mbs.SpinUp(np.nan, 15.0), "SpinUp: omega_s must be finite"),
+        (lambda: mbs.SpinUp(6.0, -1.0), "SpinUp: T_s must be finite and positive"),
+        (lambda: mbs.SpinUp(6.0, 0.0), "SpinUp: T_s must be finite and positive"),
+        (lambda: mbs.SpinUp([6.0, 7.0], 15.0), "SpinUp: omega_s must be a scalar"),
+        (lambda: mbs.RateSteps((1.0,), (np.inf,)), "RateSteps: rates must be finite"),
+        (lambda: mbs.RateSteps((np.nan,), (1.0,)), "RateSteps: times must be finite"),
+        (lambda: mbs.RateSteps((1.0,), (1.0,), smoothing=np.nan), "RateSteps: smoothing must be"),
+    ],
+)
+def test_non_finite_driver_constants_are_named(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def test_traced_driver_constants_pass_the_checks():
+    """Under jit/vmap/grad the constants are tracers: not checked (their concrete values
+    were), and the driver still differentiates."""
+    d = jax.grad(lambda w: mbs.SpinUp(w, 15.0)(20.0))(6.0)
+    assert float(d) == pytest.approx(20.0 - 7.5)

@@ -258,3 +258,49 @@ def test_markers_as_fractions_of_a_traced_length():
         mbs.FlexibleBody("beam", b, fractions={"mid": 1.5})
     with pytest.raises(ValueError, match="marker beam.mid is given both"):
         mbs.FlexibleBody("beam", b, markers={"mid": 0.1}, fractions={"mid": 0.5})
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (
+            lambda: jflex.Model(
+                [_rigid("a")], [mbs.Revolute("j", "ground", "a")], gravity=(0.0, -9.81)
+            ),
+            r"Model: gravity must be of shape \(3,\), got shape \(2,\)",
+        ),
+        (
+            lambda: jflex.Model(
+                [_rigid("a")], [mbs.Revolute("j", "ground", "a")], gravity=(0, np.nan, 0)
+            ),
+            "Model: gravity must be finite, got",
+        ),
+        (
+            lambda: mbs.PointForce("push", "a", (1.0, 2.0)),
+            r"load 'push': force must be of shape \(3,\), got shape \(2,\)",
+        ),
+        (
+            lambda: mbs.PointForce("push", "a", (1.0, np.inf, 0.0)),
+            "load 'push': force must be finite",
+        ),
+        (
+            lambda: mbs.RigidBody("bob", 1.0, com=(0.0, 1.0)),
+            r"rigid body 'bob': com must be of shape \(3,\)",
+        ),
+        (
+            lambda: mbs.RigidBody("bob", 1.0, inertia=(1.0, np.nan, 1.0)),
+            "rigid body 'bob': inertia must be finite",
+        ),
+        (lambda: mbs.RigidBody("bob", [1.0, 2.0]), "rigid body 'bob': mass must be a scalar"),
+        (lambda: mbs.Frame((0.0, 1.0)), r"Frame: position must be of shape \(3,\)"),
+        (lambda: mbs.Frame(rotation=np.full((3, 3), np.nan)), "Frame: rotation must be finite"),
+        (lambda: mbs.Revolute("pin", "ground", "a", q0=np.nan), "joint 'pin': q0 must be finite"),
+        (
+            lambda: mbs.Revolute("pin", "ground", "a", stiffness=np.inf),
+            "joint 'pin': stiffness must be finite",
+        ),
+    ],
+)
+def test_bad_shapes_and_non_finite_values_name_the_field(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
