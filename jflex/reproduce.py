@@ -8,6 +8,7 @@ Both are what ``jflex run`` and ``jflex reproduce`` call.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
 import math
@@ -349,6 +350,31 @@ def short_reason(result_name: str, error: str | None) -> str:
     return reason
 
 
+@contextlib.contextmanager
+def out_of_memory_as_error(model, what: str):
+    """Turn XLA's out-of-memory error (or numpy's MemoryError) inside the block into a
+    :class:`jflex.SimulationError` that says how large the model is and what to change."""
+    import jax
+
+    from jflex import SimulationError
+
+    try:
+        yield
+    except (MemoryError, jax.errors.JaxRuntimeError) as e:
+        text = str(e)
+        if isinstance(e, jax.errors.JaxRuntimeError) and "RESOURCE_EXHAUSTED" not in text:
+            raise
+        wanted = re.search(r"allocating (\d+) bytes", text)
+        size = f" (one buffer of {int(wanted.group(1)) / 2**30:.3g} GiB)" if wanted else ""
+        n_el = sum(getattr(getattr(b, "beam", None), "n_elements", 0) for b in model.bodies)
+        raise SimulationError(
+            f"{what} ran out of memory{size}: the model has {model.n_coords} coordinates "
+            f"({n_el} beam elements). Use fewer elements, --solver generalized-alpha (its "
+            "memory grows linearly with the elements; the implicit solver's Jacobian grows "
+            "with their cube), or fewer save times (--dt, --t1)."
+        ) from None
+
+
 def _log_to(stream):
     def log(msg: str):
         if stream is not None:
@@ -448,7 +474,10 @@ def run_example(
 
     c0 = _CompileTimer.total
     t = time.perf_counter()
-    with Heartbeat(f"{stem}: initial state", enabled=heartbeat and not progress):
+    with (
+        Heartbeat(f"{stem}: initial state", enabled=heartbeat and not progress),
+        out_of_memory_as_error(model, "the initial state"),
+    ):
         y0 = ex.initial_state(model)
     timings["initial_state_s"] = time.perf_counter() - t
 
@@ -461,7 +490,10 @@ def run_example(
     error = None
     c1 = _CompileTimer.total
     t = time.perf_counter()
-    with Heartbeat(f"{stem}: simulating", enabled=heartbeat and not progress):
+    with (
+        Heartbeat(f"{stem}: simulating", enabled=heartbeat and not progress),
+        out_of_memory_as_error(model, "the simulation"),
+    ):
         sol = jflex.simulate(
             model, t1, y0=y0, ts=ts, solver=solver_obj, progress=progress, throw=False, **sim_kw
         )

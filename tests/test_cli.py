@@ -508,3 +508,28 @@ def _count_compiles():
 
     jax.monitoring.register_event_duration_secs_listener(listen)
     return lambda: state["n"]
+
+
+def test_running_out_of_memory_is_a_clear_error():
+    """XLA's RESOURCE_EXHAUSTED (here raised by a stand-in, as a 1000-element implicit run
+    did after its compile) becomes a SimulationError with the model's size and what to
+    change; other runtime errors pass unchanged."""
+    import jax
+
+    from jflex import SimulationError
+    from jflex.examples import spin_up_beam
+    from jflex.reproduce import out_of_memory_as_error
+
+    model = spin_up_beam(n_elements=3)
+    with pytest.raises(SimulationError) as info:
+        with out_of_memory_as_error(model, "the simulation"):
+            raise jax.errors.JaxRuntimeError(
+                "RESOURCE_EXHAUSTED: Out of memory allocating 24788551281872 bytes."
+            )
+    msg = str(info.value)
+    assert "the simulation ran out of memory (one buffer of 2.31e+04 GiB)" in msg
+    assert f"{model.n_coords} coordinates (3 beam elements)" in msg
+    assert "--solver generalized-alpha" in msg
+    with pytest.raises(jax.errors.JaxRuntimeError, match="INTERNAL"):
+        with out_of_memory_as_error(model, "the simulation"):
+            raise jax.errors.JaxRuntimeError("INTERNAL: something else")
