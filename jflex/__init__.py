@@ -4,8 +4,9 @@ Importing jflex switches JAX to float64 (``jax_enable_x64``): the stiff beam mod
 Set the environment variable ``JFLEX_FLOAT32=1`` before import to leave JAX's default.
 It also turns on JAX's persistent compilation cache (``~/.cache/jflex/jax``; set
 ``JFLEX_NO_CACHE=1`` to leave it off, ``JFLEX_CACHE_DIR`` to move it; see
-:func:`enable_compilation_cache`). On CPU it routes batched triangular solves to XLA's own
-kernel (:mod:`jflex._lapack`: jaxlib 0.10's batched LAPACK path can deadlock under vmap).
+:func:`enable_compilation_cache`). On CPU it keeps batched linear algebra (LU, Cholesky,
+eigen, SVD, QR, triangular solves) off jaxlib's batched LAPACK calls (:mod:`jflex._lapack`:
+in jaxlib 0.10 they can deadlock under vmap).
 """
 
 import os as _os

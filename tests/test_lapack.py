@@ -1,12 +1,19 @@
-"""The batched triangular-solve lowering of jflex._lapack (jaxlib's batched LAPACK path
+"""The batched linear-algebra lowerings of jflex._lapack (jaxlib 0.10's batched LAPACK path
 deadlocks under vmap on a 2-thread pool)."""
+
+import json
+import os
+import re
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 import scipy.linalg
 
-import jflex  # noqa: F401  (installs the lowering)
+import jflex  # noqa: F401  (installs the lowerings)
 
 
 def _solve(a, b):
@@ -15,6 +22,12 @@ def _solve(a, b):
 
 def _hlo(f, *args):
     return jax.jit(f).lower(*args).as_text()
+
+
+def _lapack_batch_dims(text):
+    """``num_batch_dims`` of every LAPACK custom call in lowered text."""
+    calls = [line for line in text.splitlines() if "custom_call @lapack_" in line]
+    return [int(re.search(r'num_batch_dims = "(\d+)"', line).group(1)) for line in calls]
 
 
 def test_batched_solves_use_xla_and_single_ones_lapack():
@@ -34,10 +47,65 @@ def test_batched_solves_agree_with_scipy():
     np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13)
 
 
+_rng = np.random.default_rng(1)
+_general = _rng.normal(size=(2, 3, 9, 9))
+_spd = _general @ np.swapaxes(_general, -1, -2) + 9 * np.eye(9)
+_tall = _rng.normal(size=(2, 3, 9, 4))
+
+# Each decomposition jflex reaches (LU in solve, inv and optimistix/lineax Newton; Cholesky;
+# eigh and eig in the modal analysis; SVD in pinv; QR for completeness), over a (2, 3) batch.
+_DECOMPOSITIONS = {
+    "getrf": (jax.scipy.linalg.lu_factor, _general, "lapack_dgetrf_ffi"),
+    "potrf": (jnp.linalg.cholesky, _spd, "lapack_dpotrf_ffi"),
+    "syevd": (jnp.linalg.eigh, _spd, "lapack_dsyevd_ffi"),
+    "geev": (jnp.linalg.eig, _general, "lapack_dgeev_ffi"),
+    "gesdd": (jnp.linalg.svd, _general, "lapack_dgesdd_ffi"),
+    "pinv": (jnp.linalg.pinv, _tall, "lapack_dgesdd_ffi"),
+    "geqrf": (jnp.linalg.qr, _tall, "lapack_dgeqrf_ffi"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(_DECOMPOSITIONS))
+def test_batched_decompositions_call_lapack_one_matrix_at_a_time(name):
+    f, x, target = _DECOMPOSITIONS[name]
+    single = _hlo(f, x[0, 0])
+    batched = _hlo(jax.vmap(jax.vmap(f)), x)
+    assert target in single and _lapack_batch_dims(single) and max(_lapack_batch_dims(single)) == 0
+    assert target in batched and _lapack_batch_dims(batched) == [0] * len(
+        _lapack_batch_dims(batched)
+    )
+
+
+@pytest.mark.parametrize("name", sorted(_DECOMPOSITIONS))
+def test_batched_decompositions_equal_the_unbatched_ones(name):
+    f, x, _ = _DECOMPOSITIONS[name]
+    got = jax.jit(jax.vmap(jax.vmap(f)))(x)
+    one = jax.jit(f)
+    ref = [[one(x[i, j]) for j in range(x.shape[1])] for i in range(x.shape[0])]
+    for k, leaf in enumerate(jax.tree.leaves(got)):
+        want = np.stack([np.stack([jax.tree.leaves(r)[k] for r in row]) for row in ref])
+        np.testing.assert_allclose(leaf, want, rtol=1e-13, atol=1e-13)
+
+
+def test_batched_decompositions_agree_with_scipy():
+    x = _general[0]
+    lu, piv = jax.vmap(jax.scipy.linalg.lu_factor)(x)
+    w = jax.vmap(jnp.linalg.eigvalsh)(_spd[0])
+    chol = jax.vmap(jnp.linalg.cholesky)(_spd[0])
+    for i in range(x.shape[0]):
+        lu_ref, piv_ref = scipy.linalg.lu_factor(x[i])
+        np.testing.assert_allclose(lu[i], lu_ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(piv[i], piv_ref)
+        np.testing.assert_allclose(w[i], scipy.linalg.eigvalsh(_spd[0, i]), rtol=1e-12)
+        np.testing.assert_allclose(
+            chol[i], scipy.linalg.cholesky(_spd[0, i], lower=True), rtol=1e-12
+        )
+
+
 def test_vmapped_newton_and_cholesky_solves_equal_the_loop():
     """The shape of program that hung (an optimistix Newton solve, then a Cholesky solve,
-    over a batch of 6; the hang itself needs a larger program such as the Campbell diagram
-    of tests/studies/test_linearize.py): with the XLA lowering it equals the loop."""
+    over a batch of 6; the hang itself needs a larger program, such as the Campbell diagram
+    below): with the rerouted lowerings it equals the loop."""
     import optimistix as optx
 
     def member(c):
@@ -51,3 +119,45 @@ def test_vmapped_newton_and_cholesky_solves_equal_the_loop():
     batched = jax.jit(jax.vmap(member))(cs)
     looped = jnp.stack([jax.jit(member)(c) for c in cs])
     np.testing.assert_allclose(batched, looped, rtol=1e-13, atol=1e-14)
+
+
+_CAMPBELL = """
+import json
+import numpy as np
+from jflex.examples import spin_up_beam
+from jflex.studies import campbell
+A = 1e-6; I = A**2 / 12; E = 1000.0 * A / I
+build = lambda w: spin_up_beam(length=1.0, area=A, density=1000.0, second_moment=I,
+                               youngs_modulus=E, shear_modulus=E / 2.6, omega_s=w, T_s=1.0,
+                               n_elements=10, rotary_inertia=False)
+f = campbell(build, np.arange(0, 13.0, 2), 12, t=2.0).frequencies
+print(json.dumps(np.asarray(f).tolist()))
+"""
+
+# The first four frequencies [rad/s] of the same diagram computed in two calls of 4 and 3
+# speeds (each short of the deadlock).
+_CAMPBELL_SPLIT = [
+    [3.516018275, 3.5160182751, 22.0352208701, 22.0352208701],
+    [3.6217998525, 4.1373228966, 22.5270254551, 22.6156344101],
+    [3.897734877, 5.5850127906, 23.9421982364, 24.2740405977],
+    [4.2632855882, 7.3604135308, 26.1297856666, 26.8098150817],
+    [4.6573458121, 9.2569459425, 28.909802361, 29.9962944429],
+    [5.0494700589, 11.2025656503, 32.1210118043, 33.641659683],
+    [5.428106293, 13.1706069909, 35.6389737045, 37.6050482051],
+]
+
+
+def test_campbell_diagram_over_seven_speeds_finishes():
+    """Issue 18: with jaxlib's batched LAPACK calls this never returned on 2 cores (it idles
+    inside ``lapack_dgetrf_ffi`` -> ``ParallelBatchMap``); in its own process, so that a
+    hang fails by the time limit instead of stalling the suite. The bending frequencies rise
+    with the spin speed (centrifugal stiffening) and equal the split-into-4 result."""
+    env = {k: v for k, v in os.environ.items() if k != "JFLEX_LAPACK_BATCHED"}
+    done = subprocess.run(
+        [sys.executable, "-c", _CAMPBELL], capture_output=True, text=True, timeout=240, env=env
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    f = np.array(json.loads(done.stdout.strip().splitlines()[-1]))
+    assert f.shape == (7, 12) and np.all(np.isfinite(f))
+    assert np.all(np.diff(f, axis=0) > 0)
+    np.testing.assert_allclose(f[:, :4], _CAMPBELL_SPLIT, rtol=1e-8)
