@@ -16,7 +16,9 @@ gathered to every process.
 One CPU split into several devices (``XLA_FLAGS=--xla_force_host_platform_device_count=N``)
 is a test set-up more than a speed-up: the devices share the cores, and on a 2-core
 machine (jax 0.10.2) a 32-member spin-up batch over 2 such devices ran 1.45x faster than
-plain ``vmap`` while 256 members stalled, idle, inside XLA.
+plain ``vmap``, while 256 members stalled, idle, inside XLA: a 2-element spin-up shows both
+pool threads waiting in jaxlib's batched LAPACK triangular solves, the deadlock that
+:mod:`jflex._lapack` avoids, and with it the 256 members finish.
 """
 
 from __future__ import annotations
