@@ -17,11 +17,11 @@ LAPACK kernels in opensource builds", for jax issue #36927, a slowdown of batche
 
 :func:`install` replaces the CPU lowering of each linear-algebra primitive whose operands
 carry batch dimensions by a loop (``lax.map``) over the batch of the same primitive without
-them, which lowers to jaxlib's LAPACK call with a batch of one; batched triangular solves go
-instead to XLA's own ``TriangularSolve`` (expanded to loops by the compiler, no custom call),
-which is cheaper for them. Unbatched calls keep jaxlib's lowering. Results agree with the
-unbatched calls to round-off. ``import jflex`` installs it; set ``JFLEX_LAPACK_BATCHED=1``
-to keep jaxlib's lowering. It reaches into JAX's private lowering registry
+them, which lowers to jaxlib's LAPACK call with a batch of one, run inline. Unbatched calls
+keep jaxlib's lowering. Each member's result is that of its unbatched call. (XLA's own
+``TriangularSolve``, used here for batched triangular solves before, costs more than the
+loop from n = 32 up.) ``import jflex`` installs it; set ``JFLEX_LAPACK_BATCHED=1`` to keep
+jaxlib's lowering. It reaches into JAX's private lowering registry
 (``jax._src.interpreters.mlir``, ``jax._src.lax.linalg``, as of jax 0.10.2) and leaves
 jaxlib's lowering in place where those names are missing.
 """
@@ -49,6 +49,7 @@ _LOOPED = {
     "hessenberg_p": 2,
     "tridiagonal_p": 2,
     "tridiagonal_solve_p": 1,
+    "triangular_solve_p": 2,
 }
 
 
@@ -99,18 +100,6 @@ def install() -> None:
         entry = registry.get(primitive) if primitive is not None else None
         if entry is not None and callable(getattr(entry, "rule", None)):
             rules[primitive] = _looped_lowering(primitive, entry.rule, core_rank, lax, mlir)
-    generic = getattr(linalg, "_triangular_solve_lowering", None)
-    trsm = getattr(linalg, "triangular_solve_p", None)
-    entry = registry.get(trsm) if trsm is not None else None
-    if generic is not None and entry is not None and callable(getattr(entry, "rule", None)):
-        lapack = entry.rule
-
-        def triangular_solve(ctx, a, b, **params):
-            if len(ctx.avals_in[0].shape) > 2:
-                return generic(ctx, a, b, **params)
-            return lapack(ctx, a, b, **params)
-
-        rules[trsm] = triangular_solve
     for primitive, rule in rules.items():
         mlir.register_lowering(primitive, rule, platform="cpu")
     _installed = True

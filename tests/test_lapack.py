@@ -30,12 +30,12 @@ def _lapack_batch_dims(text):
     return [int(re.search(r'num_batch_dims = "(\d+)"', line).group(1)) for line in calls]
 
 
-def test_batched_solves_use_xla_and_single_ones_lapack():
+def test_batched_triangular_solves_call_trsm_one_matrix_at_a_time():
     a = jnp.eye(4)
     b = jnp.ones(4)
-    assert "trsm" in _hlo(_solve, a, b)
+    assert _lapack_batch_dims(_hlo(_solve, a, b)) == [0]
     batched = _hlo(jax.vmap(_solve), jnp.stack([a] * 6), jnp.stack([b] * 6))
-    assert "trsm" not in batched and "triangular_solve" in batched
+    assert "lapack_dtrsm_ffi" in batched and _lapack_batch_dims(batched) == [0]
 
 
 def test_batched_solves_agree_with_scipy():
