@@ -18,7 +18,7 @@ if _os.environ.get("JFLEX_FLOAT32", "0") != "1":
 
 from . import _cache, _lapack  # noqa: E402
 
-_lapack.install()  # batched triangular solves off jaxlib's deadlocking LAPACK path
+_lapack.install()  # batched LAPACK decompositions off jaxlib's deadlocking thread-pool path
 
 _cache._enable_at_import()
 
