@@ -1,9 +1,11 @@
 """Value checks at construction time, shared by every layer (imports nothing of jflex).
 
 A physical value is checked when it is concrete (a Python number or an array); a traced
-value (inside ``jit``, ``vmap`` or ``grad``) cannot be inspected at build time and passes:
-its concrete value was checked where the study started (e.g. ``jflex sweep`` checks every
-swept value before it compiles). Each check raises ``ValueError`` whose message starts
+value (inside ``jit``, ``vmap`` or ``grad``) cannot be inspected at build time and passes.
+``jflex run`` and ``jflex sweep`` check every concrete value (each swept one too) before
+they compile; a batch handed to ``jax.vmap`` or :func:`jflex.studies.sharded_map` by hand is
+checked only as far as its members are built concretely: call the builder (or
+``Example.check_parameters``) on the values first. Each check raises ``ValueError`` whose message starts
 with `who` (e.g. ``"BeamSection:"``, ``"rigid body 'hub':"``) and names the field.
 """
 
@@ -20,6 +22,8 @@ _DOMAINS = {
 
 def concrete(value) -> np.ndarray | None:
     """`value` as a float numpy array, or None when it is traced (or not numeric)."""
+    if value is None or isinstance(value, str | bytes | bool | np.bool_):
+        return None
     try:
         return np.asarray(value, dtype=float)
     except Exception:  # a tracer, or something that is no number at all
@@ -40,6 +44,8 @@ def check_value(
         if got is not None and tuple(got) != tuple(shape):
             want = "a scalar" if shape == () else f"of shape {tuple(shape)}"
             raise ValueError(f"{who} {name} must be {want}, got shape {tuple(got)}: {value!r}")
+    if isinstance(value, list | tuple) and any(isinstance(x, str | bool | None) for x in value):
+        raise ValueError(f"{who} {name} must hold numbers, got {value!r}")
     arr = concrete(value)
     if arr is None:
         if not _is_traced(value):

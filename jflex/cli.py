@@ -289,17 +289,9 @@ def _err(msg: str) -> None:
     sys.stderr.write(f"jflex: error: {msg}\n")
 
 
-# what `jflex list` says of each parameter domain (jflex.examples._registry.DOMAINS)
-_DOMAIN_TEXT = {
-    "positive": "> 0",
-    "nonnegative": ">= 0",
-    "count": "integer >= 1",
-    "poisson": "-1 < nu < 0.5",
-}
-
-
 def _cmd_list(args) -> int:
     from jflex.examples import EXAMPLES, get_example
+    from jflex.examples._registry import DOMAINS
 
     names = [args.example] if args.example else list(EXAMPLES)
     exs = [get_example(n) for n in names]
@@ -317,7 +309,7 @@ def _cmd_list(args) -> int:
                 d = float(d)
             ds = f"{d:g}" if isinstance(d, float) else repr(d) if isinstance(d, str) else str(d)
             unit = f"[{p.unit}]" if p.unit else ""
-            rule = _DOMAIN_TEXT.get(p.domain, "")
+            rule = DOMAINS.get(p.domain, "")
             print(f"    {p.name:<{w}}  {ds:>11} {unit:<8} {p.doc}{f' ({rule})' if rule else ''}")
         print()
     return 0

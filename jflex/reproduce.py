@@ -99,7 +99,7 @@ def _coerce(example, name: str, value, default):
     if isinstance(default, (int, np.integer)):
         if isinstance(value, (bool, np.bool_)) or not _is_number(value):
             raise ValueError(f"parameter {name!r} of {example!r} expects an integer, got {value!r}")
-        if float(value) != int(value):
+        if not math.isfinite(value) or float(value) != int(value):
             raise ValueError(f"parameter {name!r} of {example!r} expects an integer, got {value!r}")
         return int(value)
     if _is_number(default) or (hasattr(default, "shape") and np.ndim(default) == 0):
@@ -155,13 +155,14 @@ def save_times(t1: float, dt: float, t0: float = 0.0) -> np.ndarray:
         raise ValueError(f"dt must be positive, got {dt}")
     if not (t1 > t0 and math.isfinite(t1)):
         raise ValueError(f"t1 must be a finite time greater than {t0}, got {t1}")
-    n = int(math.floor((t1 - t0) / dt + 1e-9))
-    if n + 1 > MAX_SAVE_TIMES:
+    count = (t1 - t0) / dt + 1.0  # a float: no overflow for any finite t1 and dt
+    if not count <= MAX_SAVE_TIMES:
         raise ValueError(
-            f"t1 = {t1:g} s saved every dt = {dt:g} s is {n + 1:.3g} save times (more than "
-            f"{MAX_SAVE_TIMES:.0e}, {8 * (n + 1) / 2**30:.3g} GiB for the times alone): "
-            "raise the save spacing (--dt) or shorten the run (--t1)"
+            f"t1 = {t1:g} s saved every dt = {dt:g} s is {count:.3g} save times (more than "
+            f"{MAX_SAVE_TIMES:.0e}, {8 * count / 2**30:.3g} GiB for the times alone): "
+            "raise the save spacing (dt, --dt) or shorten the run (t1, --t1)"
         )
+    n = int(math.floor((t1 - t0) / dt + 1e-9))
     ts = t0 + np.arange(n + 1) * dt
     ts = np.round(ts, 12)
     ts = ts[ts <= t1]

@@ -111,3 +111,33 @@ SMALL_EXAMPLES = {
     "slider-crank": {"crank_elements": 1, "rod_elements": 1},
 }
 NUMERIC_DOMAINS = ("finite", "positive", "nonnegative", "poisson")
+
+
+class CountCompiles:
+    """``with CountCompiles() as c: ...`` counts XLA compilations in the block (JAX's
+    ``backend_compile_duration`` event; a persistent-cache hit is no compilation). One
+    process-wide listener serves every counter."""
+
+    _open: list = []
+    _listening = False
+
+    def __init__(self):
+        self.count = 0
+
+    @classmethod
+    def _listen(cls, event, duration, **kw):
+        if event == "/jax/core/compile/backend_compile_duration":
+            for c in cls._open:
+                c.count += 1
+
+    def __enter__(self):
+        import jax
+
+        if not CountCompiles._listening:
+            jax.monitoring.register_event_duration_secs_listener(CountCompiles._listen)
+            CountCompiles._listening = True
+        CountCompiles._open.append(self)
+        return self
+
+    def __exit__(self, *exc):
+        CountCompiles._open.remove(self)

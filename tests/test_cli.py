@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import CountCompiles
 
 from jflex import cli, geometry
 from jflex import reproduce as rp
@@ -100,7 +101,18 @@ def test_list_prints_parameters_units_defaults(capsys):
         (["run", "spin-up", "--set", "damping_mass=nan"], "parameter damping_mass must be finite"),
         (["run", "spin-up", "--set", "gravity=inf"], "parameter gravity must be finite"),
         (["run", "slider-crank", "--set", "poisson=0.5"], "poisson must be a Poisson's ratio"),
-        (["run", "spin-up", "--t1", "1e9"], "raise the save spacing (--dt)"),
+        (["run", "spin-up", "--t1", "1e9"], "raise the save spacing (dt, --dt)"),
+        (["run", "spin-up", "--dt", "5e-324"], "save times (more than 1e+07"),
+        (["run", "spin-up", "--t1", "1e300", "--dt", "1e-10"], "save times (more than 1e+07"),
+        (
+            ["run", "spin-up", "--set", "n_elements=inf"],
+            "'n_elements' of 'spin-up' expects an integer",
+        ),
+        (
+            ["run", "spin-up", "--set", "n_elements=nan"],
+            "'n_elements' of 'spin-up' expects an integer",
+        ),
+        (["sweep", "spin-up", "--set", "n_elements=1,inf"], "expects an integer, got inf"),
         (["sweep", "spin-up", "--set", "omega_s=4,nan"], "omega_s must be finite, got nan"),
         (["sweep", "spin-up", "--set", "omega_s=4,5", "--set", "T_s=0"], "T_s must be finite and"),
         (["run", "spin-up", "--elements", "0"], "--elements"),
@@ -457,7 +469,13 @@ def test_reproduce_with_tiny_cases(tmp_path, capsys, monkeypatch):
 def test_unusable_output_folders_exit_2_before_compiling(command, capsys, tmp_path, monkeypatch):
     a_file = tmp_path / "results.txt"
     a_file.write_text("not a folder")
-    compiles = _count_compiles()
+    with CountCompiles() as compiles:
+        _bad_output_folders(command, capsys, tmp_path, monkeypatch, a_file)
+    assert compiles.count == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.txt"]
+
+
+def _bad_output_folders(command, capsys, tmp_path, monkeypatch, a_file):
     assert cli.main([*command, "--out", str(a_file)]) == 2
     assert "is an existing file, not a folder" in capsys.readouterr().err
     assert cli.main([*command, "--out", str(a_file / "sub")]) == 2
@@ -470,8 +488,6 @@ def test_unusable_output_folders_exit_2_before_compiling(command, capsys, tmp_pa
     assert cli.main([*command, "--out", str(tmp_path / "new")]) == 2
     err = capsys.readouterr().err
     assert "cannot write to the output folder" in err and "Permission denied" in err
-    assert compiles() == 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.txt"]
 
 
 def test_a_run_into_a_folder_with_results_says_it_replaces_them(capsys, tmp_path):
@@ -494,20 +510,6 @@ def test_a_run_into_a_folder_with_results_says_it_replaces_them(capsys, tmp_path
         f"{tmp_path}: replacing 3 earlier result files (spin-up.csv, spin-up.json, spin-up.npz)"
         in err
     )
-
-
-def _count_compiles():
-    """A function returning the number of XLA compilations since this call."""
-    import jax
-
-    state = {"n": 0, "on": True}
-
-    def listen(event, duration, **kw):
-        if state["on"] and event == "/jax/core/compile/backend_compile_duration":
-            state["n"] += 1
-
-    jax.monitoring.register_event_duration_secs_listener(listen)
-    return lambda: state["n"]
 
 
 def test_running_out_of_memory_is_a_clear_error():

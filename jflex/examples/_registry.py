@@ -29,11 +29,11 @@ class Parameter:
 # Value sets of numeric parameters (a value None, where the default is None, means "not
 # given" and is always allowed)
 DOMAINS = {
-    "finite": "any finite number",
-    "positive": "finite and > 0",
-    "nonnegative": "finite and >= 0",
-    "count": "an integer >= 1",
-    "poisson": "Poisson's ratio, -1 < nu < 0.5",
+    "finite": "",
+    "positive": "> 0",
+    "nonnegative": ">= 0",
+    "count": "integer >= 1",
+    "poisson": "-1 < nu < 0.5",
 }
 
 
@@ -43,10 +43,7 @@ def check_domain(who: str, name: str, value, domain: str | None) -> None:
     if domain is None or value is None:
         return
     if domain == "count":
-        integral = isinstance(value, int | np.integer) or (
-            isinstance(value, float) and value.is_integer()
-        )
-        if isinstance(value, bool) or not integral or value < 1:
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
             raise ValueError(f"{who} {name} must be an integer >= 1, got {value!r}")
         return
     if domain == "poisson":
@@ -151,7 +148,11 @@ def param_docs(**docs: tuple):
         @functools.wraps(fn)
         def build(*args, **kwargs):
             bound = sig.bind(*args, **kwargs)
-            for k, v in bound.arguments.items():
+            given = dict(bound.arguments)
+            for p in sig.parameters.values():  # a builder's **kw: its keywords one by one
+                if p.kind is p.VAR_KEYWORD:
+                    given.update(given.pop(p.name, {}))
+            for k, v in given.items():
                 entry = docs.get(k, ())
                 check_domain(f"{fn.__name__}:", k, v, entry[2] if len(entry) > 2 else None)
             return fn(*args, **kwargs)

@@ -90,6 +90,7 @@ def spin_up_outputs(sol) -> dict:
 _STIFF = dict(length=3.0, area=0.005, second_moment=1.989e-6)
 
 
+@param_docs(**_DOCS)
 def stiff_spin_up_beam(**kw) -> mbs.Model:
     """The stiffer spin-up beam of paper Sec. 4.1 (L 3 m, A 0.005 m^2, I 1.989e-6 m^4);
     same keywords as :func:`spin_up_beam`."""
@@ -100,7 +101,6 @@ _sig = inspect.signature(spin_up_beam)
 stiff_spin_up_beam.__signature__ = _sig.replace(
     parameters=[p.replace(default=_STIFF.get(p.name, p.default)) for p in _sig.parameters.values()]
 )
-stiff_spin_up_beam._param_docs = _DOCS
 
 
 def _rest(model):

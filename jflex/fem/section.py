@@ -22,13 +22,14 @@ _FIELDS = {
 def check_positive(name: str, value, what: str = "") -> None:
     """Raise ``ValueError`` naming ``name`` unless a concrete ``value`` is a finite, positive
     scalar. Traced values (inside jit/vmap/grad) cannot be checked at build time and pass."""
-    check_value(what, name, value, "positive")
+    check_value(what or "value", name, value, "positive")
 
 
 class BeamSection(eqx.Module):
     """Material and cross-section of a beam, with centroidal principal axes y, z.
 
-    Every field is a JAX scalar (or a batch of them): differentiable and vmappable.
+    Every field is a JAX scalar: differentiable, and batched by ``jax.vmap`` over the
+    values it is built from (a concrete array where a number belongs is rejected).
 
     **Fields:** `E` [Pa], `G` [Pa], `rho` [kg/m^3], `A` [m^2], `Iy` = int z^2 dA [m^4]
     (bending in the x-z plane, deflection w), `Iz` = int y^2 dA [m^4] (bending in the x-y

@@ -113,9 +113,12 @@ class RigidBody(AbstractBody):
         self.mass = jnp.asarray(mass, dtype=float)
         self.inertia_com = inertia
         self.com = jnp.asarray(com, dtype=float)
-        self.markers = {
-            k: (v if isinstance(v, Frame) else Frame(v)) for k, v in (markers or {}).items()
-        }
+        self.markers = {}
+        for k, v in (markers or {}).items():
+            try:
+                self.markers[k] = v if isinstance(v, Frame) else Frame(v)
+            except ValueError as e:
+                raise ValueError(f"{who} marker {k!r}: {e}") from None
 
     @property
     def n_coords(self) -> int:

@@ -268,8 +268,8 @@ class Joint(eqx.Module):
             raise ValueError(f"{who}: a prescribed (driven) joint cannot also have an actuator")
         n = motion.n_coords
 
-        def vec(x, what):
-            check_value(f"{who}:", what, x, shape=None)
+        def vec(x, what, domain="finite"):
+            check_value(f"{who}:", what, x, domain, shape=None)
             a = jnp.asarray(x, dtype=float)
             a = jnp.broadcast_to(a, (n,)) if a.ndim == 0 else a
             if a.shape != (n,):
@@ -278,7 +278,8 @@ class Joint(eqx.Module):
 
         self.name, self.parent, self.child, self.motion = name, parent, child, motion
         self.driver, self.actuator = driver, actuator
-        self.stiffness, self.damping = vec(stiffness, "stiffness"), vec(damping, "damping")
+        self.stiffness = vec(stiffness, "stiffness", "nonnegative")
+        self.damping = vec(damping, "damping", "nonnegative")
         self.rest, self.q0, self.qd0 = vec(rest, "rest"), vec(q0, "q0"), vec(qd0, "qd0")
 
     @property

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .._checks import check_value
+from .._checks import check_value, concrete
 
 
 class Frame(eqx.Module):
@@ -21,8 +21,13 @@ class Frame(eqx.Module):
         check_value("Frame:", "position", position, shape=(3,))
         rot = np.eye(3) if rotation is None else rotation
         check_value("Frame:", "rotation", rot, shape=(3, 3))
+        r = concrete(rot)
+        if r is not None and np.abs(r.T @ r - np.eye(3)).max() > 1e-9:
+            raise ValueError(
+                f"Frame: rotation must be orthonormal (R^T R = I), got {np.array2string(r)}"
+            )
         self.position = jnp.asarray(position, dtype=float)
-        self.rotation = jnp.asarray(rot, dtype=float).reshape(3, 3)
+        self.rotation = jnp.asarray(rot, dtype=float)
 
 
 def parse_marker(ref: str) -> tuple[str, str | None]:

@@ -9,11 +9,11 @@ run a short simulation to a finite result.
 import math
 
 import hypothesis.strategies as st
-import jax
 import numpy as np
 import pytest
 from helpers import NUMERIC_DOMAINS as NUMERIC
 from helpers import SMALL_EXAMPLES as SMALL
+from helpers import CountCompiles
 from hypothesis import HealthCheck, given, settings
 
 from jflex.examples import EXAMPLES
@@ -29,33 +29,11 @@ SIGNED = [c for c in CASES if c[2] in ("positive", "nonnegative")]
 FEW = settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
-class _Compiles:
-    """Counts XLA compilations (JAX's monitoring event) while active."""
-
-    count = 0
-    active = False
-
-    @classmethod
-    def listen(cls, event, duration, **kw):
-        if cls.active and event == "/jax/core/compile/backend_compile_duration":
-            cls.count += 1
-
-    def __enter__(self):
-        type(self).count, type(self).active = 0, True
-        return self
-
-    def __exit__(self, *exc):
-        type(self).active = False
-
-
-jax.monitoring.register_event_duration_secs_listener(_Compiles.listen)
-
-
 def _rejected(example, name, value):
     """The builder and the CLI's resolver both raise ValueError naming `name`, compiling
     nothing."""
     ex = EXAMPLES[example]
-    with _Compiles() as c:
+    with CountCompiles() as c:
         with pytest.raises(ValueError, match=rf"\b{name}\b"):
             ex.build(**SMALL[example], **{name: value})
         with pytest.raises(ValueError, match=rf"parameter {name}\b"):
@@ -89,7 +67,7 @@ def test_wrong_signs_are_rejected_by_name(example, name, domain, magnitude):
 @FEW
 def test_wrong_shapes_are_rejected_by_name(example, name, domain, shape):
     ex = EXAMPLES[example]
-    with _Compiles() as c, pytest.raises(ValueError, match=rf"\b{name}\b.*shape"):
+    with CountCompiles() as c, pytest.raises(ValueError, match=rf"\b{name}\b.*shape"):
         ex.build(**SMALL[example], **{name: np.ones(shape)})
     assert c.count == 0
 
@@ -100,3 +78,12 @@ def test_poisson_ratio_outside_its_range_is_rejected(nu):
     ex = EXAMPLES["slider-crank"]
     with pytest.raises(ValueError, match=r"poisson must be a Poisson's ratio"):
         ex.build(**SMALL["slider-crank"], poisson=nu)
+
+
+def test_the_stiff_builder_names_itself():
+    from jflex.examples import stiff_spin_up_beam
+
+    with pytest.raises(ValueError, match="stiff_spin_up_beam: T_s must be finite and positive"):
+        stiff_spin_up_beam(T_s=-1.0)
+    with pytest.raises(ValueError, match="stiff_spin_up_beam: n_elements must be an integer"):
+        stiff_spin_up_beam(n_elements=2.0)

@@ -304,3 +304,27 @@ def test_markers_as_fractions_of_a_traced_length():
 def test_bad_shapes_and_non_finite_values_name_the_field(make, message):
     with pytest.raises(ValueError, match=message):
         make()
+
+
+def test_marker_errors_name_the_body_and_marker():
+    with pytest.raises(
+        ValueError, match=r"rigid body 'hub': marker 'rim': Frame: position must be"
+    ):
+        mbs.RigidBody("hub", 1.0, markers={"rim": (0.3, 0.0)})
+    turned = np.array([[1.0, 0.1, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    with pytest.raises(ValueError, match="Frame: rotation must be orthonormal"):
+        mbs.Frame(rotation=turned)
+
+
+@pytest.mark.parametrize("value", [None, "2.0", True])
+def test_numbers_that_are_not_numbers_are_named(value):
+    with pytest.raises(ValueError, match="rigid body 'hub': mass must be a number, got"):
+        mbs.RigidBody("hub", value)
+    with pytest.raises(ValueError, match="SpinUp: omega_s must be a number, got"):
+        mbs.SpinUp(value, 1.0)
+
+
+@pytest.mark.parametrize("field", ["stiffness", "damping"])
+def test_joint_springs_and_dampers_are_not_negative(field):
+    with pytest.raises(ValueError, match=rf"joint 'pin': {field} must be finite and >= 0"):
+        mbs.Revolute("pin", "ground", "a", **{field: -1.0})
