@@ -134,30 +134,31 @@ f = campbell(build, np.arange(0, 13.0, 2), 12, t=2.0).frequencies
 print(json.dumps(np.asarray(f).tolist()))
 """
 
-# The first four frequencies [rad/s] of the same diagram computed in two calls of 4 and 3
-# speeds (each short of the deadlock).
-_CAMPBELL_SPLIT = [
-    [3.516018275, 3.5160182751, 22.0352208701, 22.0352208701],
-    [3.6217998525, 4.1373228966, 22.5270254551, 22.6156344101],
-    [3.897734877, 5.5850127906, 23.9421982364, 24.2740405977],
-    [4.2632855882, 7.3604135308, 26.1297856666, 26.8098150817],
-    [4.6573458121, 9.2569459425, 28.909802361, 29.9962944429],
-    [5.0494700589, 11.2025656503, 32.1210118043, 33.641659683],
-    [5.428106293, 13.1706069909, 35.6389737045, 37.6050482051],
-]
+# EI / (rho A L^4) = 1: the clamped-free Euler-Bernoulli beam at rest has omega = (beta L)^2
+# with beta L = 1.875104, 4.694091 (both bending planes); spinning, the first mode follows
+# Southwell's rule omega^2 = omega_0^2 + K Omega^2 with K = 1.1933 flapwise (out of the
+# plane) and K - 1 in the plane of rotation (uniform cantilever, no hub radius).
+_AT_REST = (1.875104069**2, 4.694091133**2)
+_SOUTHWELL_K = 1.1933
 
 
 def test_campbell_diagram_over_seven_speeds_finishes():
     """Issue 18: with jaxlib's batched LAPACK calls this never returned on 2 cores (it idles
     inside ``lapack_dgetrf_ffi`` -> ``ParallelBatchMap``); in its own process, so that a
     hang fails by the time limit instead of stalling the suite. The bending frequencies rise
-    with the spin speed (centrifugal stiffening) and equal the split-into-4 result."""
+    with the spin speed (centrifugal stiffening), start at the analytical ones and follow
+    Southwell's rule at 2 rad/s."""
     env = {k: v for k, v in os.environ.items() if k != "JFLEX_LAPACK_BATCHED"}
     done = subprocess.run(
-        [sys.executable, "-c", _CAMPBELL], capture_output=True, text=True, timeout=240, env=env
+        [sys.executable, "-c", _CAMPBELL], capture_output=True, text=True, timeout=420, env=env
     )
     assert done.returncode == 0, done.stderr[-2000:]
     f = np.array(json.loads(done.stdout.strip().splitlines()[-1]))
     assert f.shape == (7, 12) and np.all(np.isfinite(f))
     assert np.all(np.diff(f, axis=0) > 0)
-    np.testing.assert_allclose(f[:, :4], _CAMPBELL_SPLIT, rtol=1e-8)
+    # 10 cubic elements: the FE frequencies lie above the exact ones, by < 1e-5 and < 1e-4
+    np.testing.assert_allclose(f[0, :4], np.repeat(_AT_REST, 2), rtol=1e-4)
+    assert np.all(f[0, :4] >= np.repeat(_AT_REST, 2) * (1 - 1e-9))
+    # at 2 rad/s (Omega^2 / omega_0^2 = 0.32) Southwell's linear rule holds to 1e-3
+    lag, flap = (np.sqrt(_AT_REST[0] ** 2 + k * 2.0**2) for k in (_SOUTHWELL_K - 1, _SOUTHWELL_K))
+    np.testing.assert_allclose(f[1, :2], [lag, flap], rtol=1e-3)

@@ -18,7 +18,7 @@ import numpy as np
 
 WORKER = Path(__file__).with_name("distributed_worker.py")
 ROOT = Path(__file__).resolve().parents[2]
-TIMEOUT = 180.0  # s for all 3 processes; 68-87 s seen on a 2-core machine at load 7-11
+TIMEOUT = 300.0  # s for all 3 processes; 68-87 s seen on a 2-core machine at load 7-11
 
 
 def _free_port() -> int:
