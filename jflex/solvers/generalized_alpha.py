@@ -41,6 +41,7 @@ import numpy as np
 
 from .._results import RESULTS
 from ..mbs import assemble, constraints
+from ._checks import _values, check_bool, check_choice, check_int, check_real
 
 # memory for the reverse-mode checkpoints of one run: at N = 18 unknowns (3 beam elements)
 # a state is ~4 kB, so every step of a few-thousand-step run is kept and the backward pass
@@ -50,7 +51,10 @@ _CHECKPOINT_BYTES = 16 * 2**20
 
 
 def _array(x):
-    return jnp.asarray(x, dtype=float)
+    try:
+        return jnp.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        return x  # not a number: __check_init__ names the field
 
 
 class GeneralizedAlpha(eqx.Module):
@@ -105,32 +109,24 @@ class GeneralizedAlpha(eqx.Module):
     extrapolate: bool = eqx.field(static=True, default=True)
 
     def __check_init__(self):
-        try:
-            rho, dt = float(self.rho_inf), float(self.dt)
-        except (TypeError, jax.errors.ConcretizationTypeError):
-            rho, dt = 0.5, 1.0  # traced values: not checkable here
-        if not 0.0 <= rho <= 1.0:
-            raise ValueError(f"GeneralizedAlpha: rho_inf must be in [0, 1], got {rho}")
-        if not dt > 0.0:
-            raise ValueError(f"GeneralizedAlpha: dt must be positive, got {dt}")
-        if not int(self.newton_max_age) >= 1:
-            raise ValueError(
-                f"GeneralizedAlpha: newton_max_age must be a positive int, got "
-                f"{self.newton_max_age}"
-            )
-        if self.checkpoints is not None and not int(self.checkpoints) >= 1:
-            raise ValueError(
-                f"GeneralizedAlpha: checkpoints must be a positive int, got {self.checkpoints}"
-            )
-        if self.derivative_solve not in ("refined", "exact"):
-            raise ValueError(
-                "GeneralizedAlpha: derivative_solve must be 'refined' or 'exact', "
-                f"got {self.derivative_solve!r}"
-            )
-        if self.loop not in ("checkpointed", "lax"):
-            raise ValueError(
-                f"GeneralizedAlpha: loop must be 'checkpointed' or 'lax', got {self.loop!r}"
-            )
+        check_real(self, "rho_inf", strict=False, high=1.0)
+        check_real(self, "dt")
+        check_bool(self, "adaptive")
+        check_real(self, "rtol")
+        check_real(self, "atol")
+        check_real(self, "dt_min")
+        check_real(self, "dt_max", inf=True)
+        lo, hi = _values(self.dt_min), _values(self.dt_max)
+        if lo is not None and hi is not None and not np.all(hi >= lo):
+            raise ValueError(f"GeneralizedAlpha: dt_max = {hi[0]:g} must be >= dt_min = {lo[0]:g}")
+        check_real(self, "newton_rtol", strict=False)
+        check_real(self, "newton_atol")
+        check_int(self, "newton_max_steps")
+        check_int(self, "newton_max_age")
+        check_choice(self, "loop", ("checkpointed", "lax"))
+        check_choice(self, "derivative_solve", ("refined", "exact"))
+        check_int(self, "checkpoints", none=True)
+        check_bool(self, "extrapolate")
 
     @property
     def method(self) -> str:

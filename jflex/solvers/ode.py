@@ -14,6 +14,8 @@ import abc
 import diffrax
 import equinox as eqx
 
+from ._checks import check_real
+
 _IMPLICIT = {
     "kvaerno5": diffrax.Kvaerno5,
     "kvaerno4": diffrax.Kvaerno4,
@@ -30,6 +32,20 @@ class Baumgarte(eqx.Module):
 
     alpha: float = 20.0
     beta: float = 20.0
+
+    def __check_init__(self):
+        check_real(self, "alpha", strict=False)
+        check_real(self, "beta", strict=False)
+
+
+def _check_tolerances(solver):
+    check_real(solver, "rtol")
+    check_real(solver, "atol")
+    if not isinstance(solver.baumgarte, Baumgarte):
+        raise ValueError(
+            f"{type(solver).__name__}: baumgarte must be a jflex.solvers.Baumgarte, got "
+            f"{solver.baumgarte!r}"
+        )
 
 
 class AbstractODESolver(eqx.Module):
@@ -67,6 +83,8 @@ class Implicit(AbstractODESolver):
             raise ValueError(
                 f"unknown implicit method {self.method!r}; choose from {list(_IMPLICIT)}"
             )
+        _check_tolerances(self)
+        check_real(self, "kappa", high=1.0)
 
     def diffrax_solver(self):
         root = diffrax.VeryChord(rtol=self.rtol, atol=self.atol, kappa=self.kappa)
@@ -86,6 +104,7 @@ class Explicit(AbstractODESolver):
             raise ValueError(
                 f"unknown explicit method {self.method!r}; choose from {list(_EXPLICIT)}"
             )
+        _check_tolerances(self)
 
     def diffrax_solver(self):
         return _EXPLICIT[self.method]()
