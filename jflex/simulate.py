@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import math
+import numbers
+import os
+
 import diffrax
 import equinox as eqx
 import jax
@@ -180,6 +184,79 @@ def _integrate(
     return ys, y_end, result, t_end, stats
 
 
+def _real(name, value) -> float:
+    """A finite real argument of `simulate` as a float (ValueError naming it otherwise)."""
+    try:
+        if isinstance(value, (str, bytes)):
+            raise TypeError
+        v = float(value)
+    except (TypeError, ValueError, jax.errors.ConcretizationTypeError):
+        raise ValueError(f"simulate: {name} must be a real number, got {value!r}") from None
+    if isinstance(value, bool) or not math.isfinite(v):
+        raise ValueError(f"simulate: {name} must be a finite real number, got {value!r}")
+    return v
+
+
+def _count(name, value) -> int:
+    """A positive integer argument of `simulate` (ValueError naming it otherwise)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+        raise ValueError(f"simulate: {name} must be a positive int, got {value!r}")
+    return int(value)
+
+
+def _non_finite(v):
+    """The first index where a concrete array is not finite (None: finite, or traced)."""
+    try:
+        a = np.asarray(v)
+    except (TypeError, jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
+        return None
+    bad = np.flatnonzero(~np.isfinite(a))
+    return (int(bad[0]), a.ravel()[bad[0]].item()) if bad.size else None
+
+
+# a run may take at most this fraction of the machine's physical memory
+MEMORY_FRACTION = 0.5
+
+
+def _physical_memory() -> int | None:
+    """Bytes of physical memory of this machine (None where the OS does not say)."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _gib(b) -> str:
+    return f"{b / 2**30:.3g} GiB"
+
+
+def _check_memory(n_ts, n, m, solver, max_steps):
+    """ValueError before a run whose arrays would take more than MEMORY_FRACTION of the
+    machine's memory: the saved trajectory (n_ts x 2n float64, and about two working
+    copies of it: the integrator's save buffer and the Solution's q, qd), plus the
+    generalized-alpha loop's reverse-mode checkpoints (`generalized_alpha.memory_bytes`).
+    A jax.vmap batch multiplies this by its size (not known here)."""
+    total = _physical_memory()
+    if not total:
+        return
+    traj = n_ts * 2 * n * 8
+    parts = [f"saved trajectory {n_ts} save times x {2 * n} states x 8 bytes x 3 copies"]
+    need = 3 * traj
+    if isinstance(solver, GeneralizedAlpha):
+        ckpt = generalized_alpha.memory_bytes(solver, n, m, max_steps)
+        if ckpt:
+            parts.append(f"generalized-alpha reverse-mode checkpoints {_gib(ckpt)}")
+        need += ckpt
+    if need > MEMORY_FRACTION * total:
+        raise ValueError(
+            f"simulate: the run would allocate about {_gib(need)} ({'; '.join(parts)}), "
+            f"more than {MEMORY_FRACTION:g} of this machine's {_gib(total)} of memory: save "
+            "fewer times (n_save, or fewer ts: with save times spaced by a fixed step, a "
+            "shorter t1), or use fewer beam elements"
+            + (", or fewer `checkpoints`" if isinstance(solver, GeneralizedAlpha) else "")
+        )
+
+
 def simulate(
     model: Model,
     t1: float,
@@ -239,21 +316,52 @@ def simulate(
         raise ValueError(f"simulate: expected a jflex Model, got {type(model).__name__}")
     if solver is None:
         solver = Implicit() if model.flexible_bodies() else Explicit()
-    t0f, t1f = float(t0), float(t1)
+    if not isinstance(solver, (GeneralizedAlpha, AbstractODESolver)):
+        raise ValueError(
+            "simulate: solver must be jflex.solvers.Implicit, Explicit or GeneralizedAlpha, "
+            f"got {type(solver).__name__}"
+        )
+    t0f, t1f = _real("t0", t0), _real("t1", t1)
     if not t1f > t0f:
         raise ValueError(f"simulate: t1 = {t1f} must be greater than t0 = {t0f}")
-    ts_np = np.linspace(t0f, t1f, int(n_save)) if ts is None else np.asarray(ts, dtype=float)
-    if ts_np.ndim != 1 or np.any(np.diff(ts_np) < 0) or ts_np[0] < t0f or ts_np[-1] > t1f:
+    max_steps = _count("max_steps", max_steps)
+    for name, lim in (
+        ("deformation_limit", deformation_limit),
+        ("stiffening_limit", stiffening_limit),
+    ):
+        if lim is not None and not _real(name, lim) > 0.0:
+            raise ValueError(f"simulate: {name} must be positive (or None), got {lim!r}")
+    if dt0 is not None and not _real("dt0", dt0) > 0.0:
+        raise ValueError(f"simulate: dt0 must be positive (or None), got {dt0!r}")
+    n, m = model.n_coords, model.n_constraints
+    if ts is None:
+        n_save = _count("n_save", n_save)
+        _check_memory(n_save, n, m, None, 0)  # before the save times themselves
+        ts_np = np.linspace(t0f, t1f, n_save)
+    else:
+        ts_np = np.asarray(ts, dtype=float)
+        if ts_np.ndim != 1 or ts_np.size == 0 or not np.all(np.isfinite(ts_np)):
+            raise ValueError(
+                f"simulate: ts must be a non-empty 1-d array of finite times, got shape "
+                f"{ts_np.shape}" + ("" if np.all(np.isfinite(ts_np)) else " with NaN or inf")
+            )
+    if np.any(np.diff(ts_np) < 0) or ts_np[0] < t0f or ts_np[-1] > t1f:
         raise ValueError("simulate: ts must be a sorted 1-d array of times within [t0, t1]")
     jumps = [t for t in model.jump_times() if t0f < t < t1f]
     if y0 is None:
         y0 = model.initial_state()
-    q0, qd0 = (jnp.asarray(v, dtype=float) for v in y0)
-    if q0.shape != (model.n_coords,) or qd0.shape != (model.n_coords,):
+    try:
+        q0, qd0 = (jnp.asarray(v, dtype=float) for v in y0)
+    except (TypeError, ValueError):
+        raise ValueError(f"simulate: y0 must be a pair (q, qd) of arrays, got {y0!r}") from None
+    if q0.shape != (n,) or qd0.shape != (n,):
         raise ValueError(
-            f"simulate: y0 must be two arrays of shape ({model.n_coords},), got {q0.shape}, "
-            f"{qd0.shape}"
+            f"simulate: y0 must be two arrays of shape ({n},), got {q0.shape}, {qd0.shape}"
         )
+    for name, v in (("q", q0), ("qd", qd0)):
+        bad = _non_finite(v)
+        if bad is not None:
+            raise ValueError(f"simulate: y0's {name}[{bad[0]}] is {bad[1]}: must be finite")
     if model.n_constraints:
         q0, qd0 = constraints.assemble_state(model, q0, qd0, t0f)
         constraints.check_constraints(model, q0, t0f)
@@ -265,10 +373,11 @@ def simulate(
         known = generalized_alpha.fixed_step_iterations(
             solver, t0f, t1f, ts_np, jumps, model.n_constraints == 0
         )
-        budget = int(max_steps)
+        budget = max_steps
         if known is not None:
             q = 1 << max(0, (known + 2).bit_length() - 4)
             budget = min(budget, -(-(known + 2) // q) * q)
+        _check_memory(ts_np.size, n, m, solver, budget)
         ys, y_end, result, t_end, stats = _integrate_generalized_alpha(
             model,
             jnp.concatenate([q0, qd0]),
@@ -279,7 +388,8 @@ def simulate(
             deformation_limit,
             stiffening_limit,
         )
-    elif isinstance(solver, AbstractODESolver):
+    else:
+        _check_memory(ts_np.size, n, m, None, 0)
         adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
         ys, y_end, result, t_end, stats = _integrate(
             model,
@@ -287,7 +397,7 @@ def simulate(
             jnp.asarray(ts_np),
             bounds,
             solver,
-            int(max_steps),
+            max_steps,
             deformation_limit,
             stiffening_limit,
             bool(progress),
@@ -295,12 +405,6 @@ def simulate(
             adjoint,
             solver.baumgarte,
         )
-    else:
-        raise ValueError(
-            "simulate: solver must be jflex.solvers.Implicit, Explicit or GeneralizedAlpha, "
-            f"got {type(solver).__name__}"
-        )
-    n = model.n_coords
     sol = Solution(
         ts=jnp.asarray(ts_np),
         q=ys[:, :n],

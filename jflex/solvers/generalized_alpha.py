@@ -140,9 +140,12 @@ class GeneralizedAlpha(eqx.Module):
     def checkpoints_for(self, max_steps: int, state) -> int:
         """The checkpoints of a reverse-mode run of at most `max_steps` steps, whose loop
         state (without the saved trajectory) is the pytree `state`."""
+        nbytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(state))
+        return self._checkpoints(max_steps, nbytes)
+
+    def _checkpoints(self, max_steps: int, nbytes: int) -> int:
         if self.checkpoints is not None:
             return min(int(self.checkpoints), max_steps)
-        nbytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(state))
         sqrt_rule = math.floor(-1.5 + math.sqrt(2 * max_steps + 0.25)) + 1
         return max(1, min(max_steps, max(sqrt_rule, _CHECKPOINT_BYTES // max(nbytes, 1))))
 
@@ -154,6 +157,18 @@ class GeneralizedAlpha(eqx.Module):
         gamma = 0.5 + af - am
         beta = 0.25 * (gamma + 0.5) ** 2
         return am, af, gamma, beta
+
+
+def memory_bytes(method: GeneralizedAlpha, n: int, m: int, max_steps: int) -> int:
+    """Bytes of the reverse-mode checkpoints of `integrate`'s loop for n coordinates, m
+    constraints and a loop of `max_steps` steps (none for the "lax" loop): the checkpoints
+    of `checkpoints_for` times the loop state (without the saved trajectory), whose
+    largest part is Newton's N x N iteration matrix (N = n + m)."""
+    if method.loop == "lax":
+        return 0
+    N = n + m
+    state = 8 * (N * N + 4 * N + 4 * n + m + 32)  # Jinv, x, x_rate, (q, qd, qdd, a), lam
+    return method._checkpoints(max_steps + 1, state) * state
 
 
 def fixed_step_iterations(method: GeneralizedAlpha, t0, t1, ts, jumps, open_tree):

@@ -2,6 +2,7 @@
 error that says when and why, or a result code with throw=False), and compilation that
 depends on the model's structure only."""
 
+import importlib
 import re
 
 import equinox as eqx
@@ -53,11 +54,99 @@ def test_argument_errors():
         jflex.simulate(model, 1.0, y0=(np.zeros(2), np.zeros(2)))
     with pytest.raises(ValueError, match=r"y0 must be two arrays of shape \(1,\)"):
         jflex.simulate(model, 1.0, y0=(np.zeros(1), np.zeros((1, 1))))
-    for ts in ([0.0, 0.5, 0.2], [0.0, 1.5], [-0.1, 0.5], [[0.0, 0.5]]):
+    for ts in ([0.0, 0.5, 0.2], [0.0, 1.5], [-0.1, 0.5]):
         with pytest.raises(ValueError, match="ts must be a sorted 1-d array of times within"):
             jflex.simulate(model, 1.0, ts=ts)
+    with pytest.raises(ValueError, match=r"ts must be a non-empty 1-d .* shape \(1, 2\)"):
+        jflex.simulate(model, 1.0, ts=[[0.0, 0.5]])
     with pytest.raises(ValueError, match="expected a jflex Model"):
         jflex.simulate(model.bodies[0], 1.0)
+
+
+NAN, INF = float("nan"), float("inf")
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        (dict(n_save=0), r"n_save must be a positive int, got 0"),
+        (dict(n_save=-3), r"n_save must be a positive int, got -3"),
+        (dict(n_save=2.5), r"n_save must be a positive int, got 2.5"),
+        (dict(n_save=True), r"n_save must be a positive int, got True"),
+        (dict(max_steps=0), r"max_steps must be a positive int, got 0"),
+        (dict(max_steps=10.0), r"max_steps must be a positive int, got 10.0"),
+        (dict(t0=NAN), r"t0 must be a finite real number, got nan"),
+        (dict(t1=INF), r"t1 must be a finite real number, got inf"),
+        (dict(t1="1"), r"t1 must be a real number, got '1'"),
+        (dict(y0=(np.array([NAN]), np.zeros(1))), r"y0's q\[0\] is nan: must be finite"),
+        (dict(y0=(np.zeros(1), np.array([INF]))), r"y0's qd\[0\] is inf: must be finite"),
+        (dict(y0=3.0), r"y0 must be a pair \(q, qd\) of arrays, got 3.0"),
+        (dict(ts=[0.0, NAN]), r"ts must be a non-empty 1-d array of finite times.*NaN or inf"),
+        (dict(ts=[]), r"ts must be a non-empty 1-d array of finite times, got shape \(0,\)"),
+        (dict(deformation_limit=0.0), r"deformation_limit must be positive \(or None\)"),
+        (dict(deformation_limit=INF), r"deformation_limit must be a finite real number"),
+        (dict(stiffening_limit=-1.0), r"stiffening_limit must be positive \(or None\)"),
+        (dict(stiffening_limit=NAN), r"stiffening_limit must be a finite real number"),
+        (dict(dt0=0.0), r"dt0 must be positive \(or None\), got 0.0"),
+        (dict(dt0=NAN), r"dt0 must be a finite real number, got nan"),
+        (dict(solver="tsit5"), r"solver must be jflex.solvers.Implicit, Explicit or Gen"),
+    ],
+)
+def test_bad_arguments_raise_naming_the_argument(kw, match, monkeypatch):
+    """Each raises ValueError from simulate before anything compiles (the integrators are
+    replaced by a function that fails the test if it is reached)."""
+    sim = importlib.import_module("jflex.simulate")  # the module, not the function
+
+    def reached(*a, **k):
+        raise AssertionError("the integrator was reached")
+
+    monkeypatch.setattr(sim, "_integrate", reached)
+    monkeypatch.setattr(sim, "_integrate_generalized_alpha", reached)
+    kw = dict(kw)
+    t1 = kw.pop("t1", 1.0)
+    with pytest.raises(ValueError, match="simulate: " + match):
+        jflex.simulate(pendulum(), t1, **kw)
+
+
+def test_a_single_save_time():
+    """n_save=1 saves the initial state only (both routes)."""
+    model = pendulum(q0=0.3)
+    for solver in (RIGID, jflex.solvers.GeneralizedAlpha(dt=0.05)):
+        sol = jflex.simulate(model, 0.2, n_save=1, solver=solver)
+        assert sol.ok and sol.q.shape == (1, 1)
+        np.testing.assert_array_equal(sol.q, [[0.3]])
+
+
+def test_a_run_too_large_for_the_memory_raises_before_allocating(monkeypatch):
+    """The estimate: 3 copies of the saved trajectory (T x 2n float64) and, for
+    generalized-alpha, its reverse-mode checkpoints; the limit half the machine's memory
+    (here a pretend 1 GiB machine)."""
+    sim = importlib.import_module("jflex.simulate")  # the module, not the function
+
+    monkeypatch.setattr(sim, "_physical_memory", lambda: 2**30)
+    model = pendulum()  # n = 1
+    n_save = 20_000_000  # 3 x 20e6 x 2 x 8 bytes = 0.894 GiB > 0.5 GiB
+    with pytest.raises(ValueError) as err:
+        jflex.simulate(model, 1.0, n_save=n_save)
+    msg = str(err.value)
+    assert "would allocate about 0.894 GiB" in msg, msg
+    assert "20000000 save times x 2 states" in msg and "1 GiB of memory" in msg
+    assert "fewer times (n_save" in msg and "fewer beam elements" in msg and "shorter t1" in msg
+    with pytest.raises(ValueError, match="would allocate about 0.894 GiB"):
+        jflex.simulate(model, 1.0, ts=np.linspace(0.0, 1.0, n_save))
+    # generalized-alpha: 10^6 checkpoints of its loop state (N = 1: 8 (1 + 4 + 4 + 32)
+    # bytes, Newton's matrix included) = 0.305 GiB, with 5 x 10^6 save times (0.224 GiB,
+    # below the limit on their own)
+    ga = jflex.solvers.GeneralizedAlpha(checkpoints=10**6, adaptive=True)
+    with pytest.raises(ValueError) as err:
+        jflex.simulate(model, 1.0, n_save=5 * 10**6, solver=ga, max_steps=10**7)
+    msg = str(err.value)
+    assert "would allocate about 0.529 GiB" in msg, msg
+    assert "reverse-mode checkpoints 0.305 GiB" in msg and "fewer `checkpoints`" in msg, msg
+    # every machine: a trillion save times
+    monkeypatch.undo()
+    with pytest.raises(ValueError, match=r"would allocate about 4.47e\+04 GiB"):
+        jflex.simulate(model, 1.0, n_save=10**12)
 
 
 # ---------------------------------------------- the linear spin-up beam loses validity
