@@ -28,7 +28,56 @@ _DIFFRAX_TO_JFLEX = {
     "max_steps_reached": RESULTS.max_steps_reached,
     "dt_min_reached": RESULTS.step_size_collapsed,
     "max_steps_rejected": RESULTS.step_size_collapsed,
+    "nonfinite": RESULTS.non_finite,  # from _StopWhenNonFinite
 }
+
+# a rejected step of at most this fraction of its segment whose candidate state is NaN or
+# infinite ends the run as non_finite (see _StopWhenNonFinite)
+_NON_FINITE_STEP = 1e-10
+
+
+class _StopWhenNonFinite(diffrax.AbstractAdaptiveStepSizeController):
+    """The solver's step-size controller, unchanged, except that a rejected step of at
+    most `h_min` whose candidate state is NaN or infinite ends the run (diffrax's
+    ``nonfinite`` result, jflex's non_finite).
+
+    Without it, a vector field that turns NaN (a NaN parameter, a force law that breaks)
+    makes the controller reject every step and shrink it toward the time where the NaN
+    starts, until `max_steps`: the accepted states stay finite, so the non_finite event
+    never fires. A NaN candidate over a large step can be an overshoot (a root find that
+    diverged, a force law evaluated out of range) that a smaller step cures; at
+    1e-10 of the segment it is not."""
+
+    inner: diffrax.AbstractAdaptiveStepSizeController
+    h_min: Array
+
+    @property
+    def rtol(self):
+        return self.inner.rtol
+
+    @property
+    def atol(self):
+        return self.inner.atol
+
+    @property
+    def norm(self):
+        return self.inner.norm
+
+    def wrap(self, direction):
+        return _StopWhenNonFinite(self.inner.wrap(direction), self.h_min)
+
+    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
+        return self.inner.init(terms, t0, t1, y0, dt0, args, func, error_order)
+
+    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, state):
+        out = self.inner.adapt_step_size(
+            t0, t1, y0, y1_candidate, args, y_error, error_order, state
+        )
+        keep, result = out[0], out[5]
+        bad = jnp.logical_not(jnp.all(jnp.isfinite(y1_candidate)))
+        stop = jnp.logical_not(keep) & bad & (jnp.abs(t1 - t0) <= self.h_min)
+        result = diffrax.RESULTS.where(stop, diffrax.RESULTS.nonfinite, result)
+        return (*out[:5], result)
 
 
 def deformation_ratios(model: Model, q: Float[Array, " n"]) -> Float[Array, " nb"]:
@@ -142,7 +191,9 @@ def _integrate(
             y,
             args=(model, stab),
             saveat=diffrax.SaveAt(ts=jnp.clip(ts, ta, tb), t1=True),
-            stepsize_controller=solver.controller(),
+            stepsize_controller=_StopWhenNonFinite(
+                solver.controller(), _NON_FINITE_STEP * (tb - ta)
+            ),
             max_steps=max_steps,
             event=event,
             throw=False,

@@ -245,7 +245,8 @@ def _fd_steps(x):
 def _newton(x0, J0inv, p, method, active=True):
     """Solve _residual(x, p) = 0 from x0 by Newton with the iteration matrix J0inv reused
     while it contracts well (refreshed otherwise). Returns (x, Jinv, converged,
-    residual evaluations); with `active` False, (x0, J0inv, True, 0) without iterating.
+    residual evaluations, non-finite start: not converged and the residual at x0 was NaN
+    or infinite); with `active` False, (x0, J0inv, True, 0, False) without iterating.
 
     Every iteration evaluates the residual once, at one point: the Newton iterate, or,
     while the matrix is refreshed, the iterate moved along one coordinate (one column of
@@ -293,6 +294,9 @@ def _newton(x0, J0inv, p, method, active=True):
             size_prev=jnp.where(start, jnp.inf, jnp.where(update, size, c["size_prev"])),
             done=done,
             refresh=refresh,
+            # the residual at the start x0 (the first evaluation) is NaN or infinite: the
+            # model itself is, at this step's time and predicted state
+            bad_start=jnp.where(c["evals"] == 0, ~jnp.all(jnp.isfinite(Fp)), c["bad_start"]),
         )
 
     init = dict(
@@ -306,10 +310,12 @@ def _newton(x0, J0inv, p, method, active=True):
         size_prev=jnp.asarray(jnp.inf, dtype=x0.dtype),
         done=~jnp.asarray(active),
         refresh=~jnp.all(jnp.isfinite(J0inv)),
+        bad_start=jnp.asarray(False),
     )
     out = jax.lax.while_loop(cond, body, init)
     x = out["x"]
-    return x, out["Jinv"], out["done"] & jnp.all(jnp.isfinite(x)), out["evals"]
+    ok = out["done"] & jnp.all(jnp.isfinite(x))
+    return x, out["Jinv"], ok, out["evals"], out["bad_start"] & ~ok
 
 
 # The root's derivative is that of the implicit-function theorem with the exact Jacobian J
@@ -476,6 +482,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         ok=jnp.asarray(False),
         evals=izero,
         built=jnp.asarray(False),
+        non_finite=jnp.asarray(False),
     )
     carry0 = dict(
         t=t0,
@@ -509,7 +516,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         x_n = jnp.concatenate([c["state"][2], c["state"][4]])
         x0 = x_n + h_eff * c["x_rate"]
         p = _no_grad((model, c["state"], h_eff, t1))
-        x, J_new, ok, evals = _newton(*_no_grad((x0, Jinv)), p, _no_grad(method), active)
+        x, J_new, ok, evals, bad = _newton(*_no_grad((x0, Jinv)), p, _no_grad(method), active)
         built = ~jnp.all(J_new == Jinv)  # Newton built a new matrix
         return dict(
             valid=active,
@@ -521,6 +528,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
             ok=ok,
             evals=evals,
             built=built,
+            non_finite=bad,
         )
 
     def finish(c):
@@ -563,6 +571,9 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
                 )
                 qdd, a, lam = qddj, jnp.where(at_jump, qddj, a), lamj
             y_new = jnp.concatenate([q, qd])
+        # a failed step whose residual was NaN or infinite from Newton's start is the
+        # model's (a NaN force, parameter or state), not the step's: non_finite
+        failed_code = jnp.where(pd["non_finite"], RESULTS.non_finite._value, failed_code)
         code = jnp.where(collapsed, failed_code, success)
         mon = monitors(q, y_new)
         code = jnp.where(accept & (code == success), mon, code)

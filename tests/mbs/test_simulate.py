@@ -257,19 +257,62 @@ class NanTorque(eqx.Module):
         return jnp.where(t < self.t_nan, 0.0, jnp.nan)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="known: NaN accelerations make the adaptive controller reject every step, so "
-    "the run ends as max_steps_reached after max_steps rejections instead of non_finite",
-)
-def test_nan_accelerations_report_non_finite():
+def _nan_torque_pendulum(t_nan):
     body = mbs.RigidBody("bob", 1.0, com=(0.0, -1.0, 0.0))
-    pin = mbs.Revolute("pin", "ground", "bob", q0=0.5, actuator=NanTorque(jnp.asarray(0.5)))
-    model = jflex.Model([body], [pin], gravity=(0.0, -9.81, 0.0))
-    sol = jflex.simulate(model, 1.0, ts=PEND_TS, solver=RIGID, max_steps=MAX_STEPS, throw=False)
-    assert not sol.ok and 0.4 < float(sol.t_end) < 0.6  # it does stop where the NaN starts
-    assert int(sol.result) == result_code("non_finite")  # but today says max_steps_reached
+    pin = mbs.Revolute("pin", "ground", "bob", q0=0.5, actuator=NanTorque(jnp.asarray(t_nan)))
+    return jflex.Model([body], [pin], gravity=(0.0, -9.81, 0.0))
+
+
+NAN_SOLVERS = {
+    "tsit5": RIGID,
+    "kvaerno5": jflex.solvers.Implicit(),
+    "generalized-alpha": jflex.solvers.GeneralizedAlpha(dt=1e-2),
+    "generalized-alpha adaptive": jflex.solvers.GeneralizedAlpha(dt=1e-2, adaptive=True),
+}
+
+
+@pytest.mark.parametrize("name", list(NAN_SOLVERS))
+def test_nan_accelerations_report_non_finite(name):
+    """NaN accelerations from t = 0.5 s on: the ODE controller rejects every step that
+    reaches them and shrinks it toward 0.5 s (the accepted states stay finite); a rejected
+    step of 1e-10 of the run with a NaN candidate ends it as non_finite, within ~100 steps
+    (it used to run into max_steps). Generalized-alpha: a step whose residual is NaN from
+    Newton's start is non_finite (fixed steps at once; adaptive when the step collapses)."""
+    solver = NAN_SOLVERS[name]
+    sol = jflex.simulate(_nan_torque_pendulum(0.5), 1.0, ts=PEND_TS, solver=solver, throw=False)
+    assert int(sol.result) == result_code("non_finite"), sol.message
+    assert 0.45 < float(sol.t_end) <= 0.5  # it stops where the NaN starts
+    assert int(sol.stats["num_steps"]) < 200, sol.stats
+    assert np.all(np.isfinite(np.asarray(sol.q_end)))  # the last good state
+    with pytest.raises(jflex.SimulationError, match=r"s: The state became NaN") as err:
+        jflex.simulate(_nan_torque_pendulum(0.5), 1.0, ts=PEND_TS, solver=solver)
+    assert _reported_time(err.value) == pytest.approx(float(sol.t_end), abs=1e-4)
+
+
+@pytest.mark.parametrize("name", list(NAN_SOLVERS))
+def test_nan_from_the_start_reports_non_finite_at_once(name):
+    solver = NAN_SOLVERS[name]
+    sol = jflex.simulate(_nan_torque_pendulum(0.0), 1.0, ts=PEND_TS, solver=solver, throw=False)
+    assert int(sol.result) == result_code("non_finite"), sol.message
+    assert float(sol.t_end) == 0.0
+    assert int(sol.stats["num_steps"]) < 20, sol.stats
+
+
+def test_a_nan_driver_parameter_under_jit_reports_non_finite():
+    """A NaN that only exists at run time (a traced driver rate) ends the run as
+    non_finite within a few steps, not after max_steps."""
+
+    @eqx.filter_jit
+    def run(omega_s):
+        model = _driven_arm(omega_s, 1.0, 0.5, 9.81)
+        sol = jflex.simulate(model, 1.0, ts=PEND_TS, solver=RIGID, throw=False)
+        return sol.result, sol.stats["num_steps"], sol.t_end
+
+    result, steps, t_end = run(jnp.asarray(np.nan))
+    assert int(result) == result_code("non_finite")
+    assert int(steps) < 20 and float(t_end) == 0.0
+    result, _, t_end = run(jnp.asarray(2.0))  # control: the same compiled run succeeds
+    assert int(result) == result_code("successful") and float(t_end) == 1.0
 
 
 # -------------------------------------------------------------- no recompilation
