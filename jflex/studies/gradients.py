@@ -24,17 +24,20 @@ is not a diffrax integration needs its own entry there.
 
 from __future__ import annotations
 
+import contextlib
 import inspect
+import logging
 from collections.abc import Callable
 from typing import Any, Literal
 
 import diffrax
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, PyTree
 
-from .._results import RESULTS
+from .._results import RESULTS, SimulationError, result_message, result_name
 from ..mbs.model import Model
 from ..simulate import simulate
 from ..solution import Solution
@@ -85,8 +88,9 @@ def parametrize(builder: Callable[..., Model], **fixed) -> Callable[[dict], Mode
 
 
 def check_result(out: PyTree, result) -> PyTree:
-    """`out` unchanged if `result` is successful; otherwise a runtime error (also under jit,
-    vmap and grad) naming the failure."""
+    """`out` unchanged if `result` is successful; otherwise an equinox runtime error (also
+    under jit, vmap and grad) naming the failure (without time or member: `trajectory`
+    says both)."""
     bad = result != RESULTS.successful._value
     return jax.tree.map(
         lambda x: eqx.branched_error_if(x, bad, result, _MESSAGES) if eqx.is_array(x) else x, out
@@ -124,8 +128,15 @@ def trajectory(
       model's resting initial state.
     - `mode`, `checkpoints`: the adjoint (module docstring): "reverse" for ``jax.grad``
       / ``jax.jacrev``, "forward" for ``jax.jacfwd``.
-    - `throw`: a failed run raises at run time (under jit, vmap and grad too); with
-      False, `f` returns ``(output, result)`` and failed runs' outputs hold inf.
+    - `throw`: a failed run raises :class:`jflex.SimulationError` saying why and at what
+      simulated time; under ``jax.vmap(f)`` (checked on the host for the whole batch) it
+      names the members that failed, and under ``jax.grad`` it raises the same way.
+      Under the caller's ``jax.jit`` the check runs inside the compiled program and JAX's
+      runtime error carries the same message. With False, `f` returns ``(output,
+      result)``; a failed run's outputs hold inf where they would be NaN (its saved values
+      after the failure are inf) and their derivatives in the parameters are NaN (also as
+      a member of a vmapped batch; the other members' are unchanged), so a loss over a
+      failed run never has a plausible gradient.
 
     Parameter values are traced: new values (and ``jax.vmap`` batches of them) reuse one
     compilation; a new structure (element count, save times) compiles anew.
@@ -144,11 +155,148 @@ def trajectory(
     )
 
     @eqx.filter_jit
-    def f(params):
+    def run(params):
         model = build(params)
         y0 = None if initial_state is None else initial_state(model, params)
         sol = simulate(model, t1, y0=y0, **sim_kw)
-        out = output(sol)
-        return check_result(out, sol.result) if throw else (out, sol.result)
+        return output(sol), sol.result, sol.t_end
 
+    def f(params):
+        if not throw:
+            out, result, _ = run(params)
+            return _mark_failed(out, result, params), result
+        _LAST_FAILURE[0] = None
+        try:
+            with _quiet_callback_log():
+                out, result, t_end = run(params)
+                try:  # called with values: check them here
+                    codes, times = np.asarray(result), np.asarray(t_end)
+                except (jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
+                    return _check_on_host(out, result, t_end)  # traced: check when it runs
+        except jax.errors.JaxRuntimeError:
+            msg, _LAST_FAILURE[0] = _LAST_FAILURE[0], None
+            if msg is None:
+                raise
+            raise SimulationError(msg) from None
+        msg = failure_message(codes, times)
+        if msg:
+            raise SimulationError(msg)
+        return out
+
+    f.__name__ = f"trajectory_{getattr(output, '__name__', 'output')}"
     return f
+
+
+class _NoCallbackFailureLog(logging.Filter):
+    def filter(self, record):
+        return not (
+            record.name == "jax._src.callback" and record.getMessage() == "jax.pure_callback failed"
+        )
+
+
+@contextlib.contextmanager
+def _quiet_callback_log():
+    """Without JAX's log of the host check's exception (it is re-raised, short)."""
+    logger, filt = logging.getLogger("jax._src.callback"), _NoCallbackFailureLog()
+    logger.addFilter(filt)
+    try:
+        yield
+    finally:
+        logger.removeFilter(filt)
+
+
+_LAST_FAILURE: list[str | None] = [None]  # the host check's message, for `f` to re-raise
+
+
+def failure_message(result, t_end) -> str:
+    """What :class:`jflex.SimulationError` says about a run, or a batch of runs (arrays of
+    result codes and end times of the same shape): empty when every run succeeded;
+    otherwise which members failed, when and why."""
+    result, t_end = np.asarray(result), np.broadcast_to(np.asarray(t_end), np.shape(result))
+    failed = result != RESULTS.successful._value
+    if not np.any(failed):
+        return ""
+    bad = np.argwhere(failed)
+    if result.ndim == 0:
+        code = int(result)
+        return (
+            f"jflex study: the simulation failed at t = {float(t_end):.4g} s "
+            f"({result_name(code)}): {result_message(code)}"
+        )
+    index = lambda ix: str(int(ix[0])) if len(ix) == 1 else str(tuple(int(i) for i in ix))
+    shown = [
+        f"member {index(ix)} at t = {float(t_end[tuple(ix)]):.4g} s "
+        f"({result_name(int(result[tuple(ix)]))})"
+        for ix in bad[:_SHOWN]
+    ]
+    more = f" and {len(bad) - _SHOWN} more" if len(bad) > _SHOWN else ""
+    codes = sorted({int(result[tuple(ix)]) for ix in bad})
+    why = " ".join(f"{result_name(c)}: {result_message(c)}" for c in codes)
+    return (
+        f"jflex study: {len(bad)} of {result.size} members failed: {', '.join(shown)}{more}. " + why
+    )
+
+
+_SHOWN = 5  # members named in a batch's failure message
+
+
+def _host_check(result, t_end):
+    msg = failure_message(result, t_end)
+    if msg:
+        _LAST_FAILURE[0] = msg
+        raise SimulationError(msg)
+    return np.zeros(np.shape(result), dtype=np.int32)
+
+
+def _check_on_host(out, result, t_end):
+    """`out`, after a host callback has checked (result, t_end): it raises
+    :class:`jflex.SimulationError` when a run failed. Under ``jax.vmap`` the callback sees
+    the whole batch at once (``vmap_method="expand_dims"``), so it names the members."""
+    result, t_end = jax.lax.stop_gradient((result, t_end))
+    token = jax.pure_callback(
+        _host_check,
+        jax.ShapeDtypeStruct(jnp.shape(result), jnp.int32),
+        result,
+        t_end,
+        vmap_method="expand_dims",
+    )
+    # the outputs depend on the callback, so it is not pruned (a select: values unchanged)
+    ok = token == 0
+    return jax.tree.map(lambda x: jnp.where(ok, x, jnp.nan) if eqx.is_inexact_array(x) else x, out)
+
+
+@eqx.filter_custom_jvp
+def _failed_outputs(out, failed, params):
+    return jax.tree.map(
+        lambda x: jnp.where(failed & jnp.isnan(x), jnp.inf, x) if eqx.is_inexact_array(x) else x,
+        out,
+    )
+
+
+@_failed_outputs.def_jvp
+def _failed_outputs_jvp(primals, tangents):
+    # A failed run's outputs get a NaN derivative in every parameter, added here rather than
+    # sent into the run: the cotangent that flows back into a failed run is exactly zero
+    # (a NaN or inf one would stop diffrax's linear solves with an error). A successful
+    # run's derivative is its own plus 0 (unchanged, bar the sign of a zero).
+    out, failed, params = primals
+    t_out, _, t_params = tangents
+    poison = jnp.where(failed, jnp.nan, 0.0)
+    s = sum((jnp.sum(t) for t in jax.tree.leaves(t_params)), jnp.zeros(()))
+
+    def tangent(x, tx):
+        if not eqx.is_inexact_array(x):
+            return None
+        tx = jnp.zeros_like(x) if tx is None else tx
+        return jnp.where(failed, 0.0, tx) + poison * s
+
+    t = jax.tree.map(tangent, out, t_out, is_leaf=lambda v: v is None)
+    return _failed_outputs(out, failed, params), t
+
+
+def _mark_failed(out, result, params):
+    """Outputs of a run with throw=False: a failed run's NaN outputs are inf (as its saved
+    values after the failure) and their derivatives in `params` NaN, so that neither a
+    loss nor its gradient look valid (a finite loss over the part before the failure
+    still has a NaN gradient)."""
+    return _failed_outputs(out, result != RESULTS.successful._value, params)
