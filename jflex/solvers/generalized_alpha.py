@@ -41,6 +41,7 @@ import numpy as np
 
 from .._results import RESULTS
 from ..mbs import assemble, constraints
+from ._checks import _values, check_bool, check_choice, check_int, check_real
 
 # memory for the reverse-mode checkpoints of one run: at N = 18 unknowns (3 beam elements)
 # a state is ~4 kB, so every step of a few-thousand-step run is kept and the backward pass
@@ -50,7 +51,10 @@ _CHECKPOINT_BYTES = 16 * 2**20
 
 
 def _array(x):
-    return jnp.asarray(x, dtype=float)
+    try:
+        return jnp.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        return x  # not a number: __check_init__ names the field
 
 
 class GeneralizedAlpha(eqx.Module):
@@ -105,32 +109,24 @@ class GeneralizedAlpha(eqx.Module):
     extrapolate: bool = eqx.field(static=True, default=True)
 
     def __check_init__(self):
-        try:
-            rho, dt = float(self.rho_inf), float(self.dt)
-        except (TypeError, jax.errors.ConcretizationTypeError):
-            rho, dt = 0.5, 1.0  # traced values: not checkable here
-        if not 0.0 <= rho <= 1.0:
-            raise ValueError(f"GeneralizedAlpha: rho_inf must be in [0, 1], got {rho}")
-        if not dt > 0.0:
-            raise ValueError(f"GeneralizedAlpha: dt must be positive, got {dt}")
-        if not int(self.newton_max_age) >= 1:
-            raise ValueError(
-                f"GeneralizedAlpha: newton_max_age must be a positive int, got "
-                f"{self.newton_max_age}"
-            )
-        if self.checkpoints is not None and not int(self.checkpoints) >= 1:
-            raise ValueError(
-                f"GeneralizedAlpha: checkpoints must be a positive int, got {self.checkpoints}"
-            )
-        if self.derivative_solve not in ("refined", "exact"):
-            raise ValueError(
-                "GeneralizedAlpha: derivative_solve must be 'refined' or 'exact', "
-                f"got {self.derivative_solve!r}"
-            )
-        if self.loop not in ("checkpointed", "lax"):
-            raise ValueError(
-                f"GeneralizedAlpha: loop must be 'checkpointed' or 'lax', got {self.loop!r}"
-            )
+        check_real(self, "rho_inf", strict=False, high=1.0)
+        check_real(self, "dt")
+        check_bool(self, "adaptive")
+        check_real(self, "rtol")
+        check_real(self, "atol")
+        check_real(self, "dt_min")
+        check_real(self, "dt_max", inf=True)
+        lo, hi = _values(self.dt_min), _values(self.dt_max)
+        if lo is not None and hi is not None and not np.all(hi >= lo):
+            raise ValueError(f"GeneralizedAlpha: dt_max = {hi[0]:g} must be >= dt_min = {lo[0]:g}")
+        check_real(self, "newton_rtol", strict=False)
+        check_real(self, "newton_atol")
+        check_int(self, "newton_max_steps")
+        check_int(self, "newton_max_age")
+        check_choice(self, "loop", ("checkpointed", "lax"))
+        check_choice(self, "derivative_solve", ("refined", "exact"))
+        check_int(self, "checkpoints", none=True)
+        check_bool(self, "extrapolate")
 
     @property
     def method(self) -> str:
@@ -144,9 +140,12 @@ class GeneralizedAlpha(eqx.Module):
     def checkpoints_for(self, max_steps: int, state) -> int:
         """The checkpoints of a reverse-mode run of at most `max_steps` steps, whose loop
         state (without the saved trajectory) is the pytree `state`."""
+        nbytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(state))
+        return self._checkpoints(max_steps, nbytes)
+
+    def _checkpoints(self, max_steps: int, nbytes: int) -> int:
         if self.checkpoints is not None:
             return min(int(self.checkpoints), max_steps)
-        nbytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(state))
         sqrt_rule = math.floor(-1.5 + math.sqrt(2 * max_steps + 0.25)) + 1
         return max(1, min(max_steps, max(sqrt_rule, _CHECKPOINT_BYTES // max(nbytes, 1))))
 
@@ -158,6 +157,18 @@ class GeneralizedAlpha(eqx.Module):
         gamma = 0.5 + af - am
         beta = 0.25 * (gamma + 0.5) ** 2
         return am, af, gamma, beta
+
+
+def memory_bytes(method: GeneralizedAlpha, n: int, m: int, max_steps: int) -> int:
+    """Bytes of the reverse-mode checkpoints of `integrate`'s loop for n coordinates, m
+    constraints and a loop of `max_steps` steps (none for the "lax" loop): the checkpoints
+    of `checkpoints_for` times the loop state (without the saved trajectory), whose
+    largest part is Newton's N x N iteration matrix (N = n + m)."""
+    if method.loop == "lax":
+        return 0
+    N = n + m
+    state = 8 * (N * N + 4 * N + 4 * n + m + 32)  # Jinv, x, x_rate, (q, qd, qdd, a), lam
+    return method._checkpoints(max_steps + 1, state) * state
 
 
 def fixed_step_iterations(method: GeneralizedAlpha, t0, t1, ts, jumps, open_tree):
@@ -234,7 +245,8 @@ def _fd_steps(x):
 def _newton(x0, J0inv, p, method, active=True):
     """Solve _residual(x, p) = 0 from x0 by Newton with the iteration matrix J0inv reused
     while it contracts well (refreshed otherwise). Returns (x, Jinv, converged,
-    residual evaluations); with `active` False, (x0, J0inv, True, 0) without iterating.
+    residual evaluations, non-finite start: not converged and the residual at x0 was NaN
+    or infinite); with `active` False, (x0, J0inv, True, 0, False) without iterating.
 
     Every iteration evaluates the residual once, at one point: the Newton iterate, or,
     while the matrix is refreshed, the iterate moved along one coordinate (one column of
@@ -282,6 +294,9 @@ def _newton(x0, J0inv, p, method, active=True):
             size_prev=jnp.where(start, jnp.inf, jnp.where(update, size, c["size_prev"])),
             done=done,
             refresh=refresh,
+            # the residual at the start x0 (the first evaluation) is NaN or infinite: the
+            # model itself is, at this step's time and predicted state
+            bad_start=jnp.where(c["evals"] == 0, ~jnp.all(jnp.isfinite(Fp)), c["bad_start"]),
         )
 
     init = dict(
@@ -295,10 +310,12 @@ def _newton(x0, J0inv, p, method, active=True):
         size_prev=jnp.asarray(jnp.inf, dtype=x0.dtype),
         done=~jnp.asarray(active),
         refresh=~jnp.all(jnp.isfinite(J0inv)),
+        bad_start=jnp.asarray(False),
     )
     out = jax.lax.while_loop(cond, body, init)
     x = out["x"]
-    return x, out["Jinv"], out["done"] & jnp.all(jnp.isfinite(x)), out["evals"]
+    ok = out["done"] & jnp.all(jnp.isfinite(x))
+    return x, out["Jinv"], ok, out["evals"], out["bad_start"] & ~ok
 
 
 # The root's derivative is that of the implicit-function theorem with the exact Jacobian J
@@ -465,6 +482,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         ok=jnp.asarray(False),
         evals=izero,
         built=jnp.asarray(False),
+        non_finite=jnp.asarray(False),
     )
     carry0 = dict(
         t=t0,
@@ -498,7 +516,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         x_n = jnp.concatenate([c["state"][2], c["state"][4]])
         x0 = x_n + h_eff * c["x_rate"]
         p = _no_grad((model, c["state"], h_eff, t1))
-        x, J_new, ok, evals = _newton(*_no_grad((x0, Jinv)), p, _no_grad(method), active)
+        x, J_new, ok, evals, bad = _newton(*_no_grad((x0, Jinv)), p, _no_grad(method), active)
         built = ~jnp.all(J_new == Jinv)  # Newton built a new matrix
         return dict(
             valid=active,
@@ -510,6 +528,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
             ok=ok,
             evals=evals,
             built=built,
+            non_finite=bad,
         )
 
     def finish(c):
@@ -552,6 +571,9 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
                 )
                 qdd, a, lam = qddj, jnp.where(at_jump, qddj, a), lamj
             y_new = jnp.concatenate([q, qd])
+        # a failed step whose residual was NaN or infinite from Newton's start is the
+        # model's (a NaN force, parameter or state), not the step's: non_finite
+        failed_code = jnp.where(pd["non_finite"], RESULTS.non_finite._value, failed_code)
         code = jnp.where(collapsed, failed_code, success)
         mon = monitors(q, y_new)
         code = jnp.where(accept & (code == success), mon, code)
