@@ -267,6 +267,11 @@ def _non_finite(v):
 
 # a run may take at most this fraction of the machine's physical memory
 MEMORY_FRACTION = 0.5
+# the implicit (diffrax) route's Newton Jacobian is a jacfwd of the vector field over its
+# 2n states, whose working set grows with the cube of the state count: measured peak 2.7 GB
+# at 480 states, 13.5 GB at 960, one 24.8 TB buffer at 12 000 (the spin-up beam with 40, 80
+# and 1000 elements; jax 0.10.2, CPU)
+IMPLICIT_JACOBIAN_BYTES_PER_STATE_CUBED = 14.4
 
 
 def _physical_memory() -> int | None:
@@ -293,6 +298,10 @@ def _check_memory(n_ts, n, m, solver, max_steps):
     traj = n_ts * 2 * n * 8
     parts = [f"saved trajectory {n_ts} save times x {2 * n} states x 8 bytes x 3 copies"]
     need = 3 * traj
+    if isinstance(solver, Implicit):
+        jac = IMPLICIT_JACOBIAN_BYTES_PER_STATE_CUBED * (2 * n) ** 3
+        parts.append(f"the implicit solver's Newton Jacobian over {2 * n} states {_gib(jac)}")
+        need += jac
     if isinstance(solver, GeneralizedAlpha):
         ckpt = generalized_alpha.memory_bytes(solver, n, m, max_steps)
         if ckpt:
@@ -305,6 +314,11 @@ def _check_memory(n_ts, n, m, solver, max_steps):
             "fewer times (n_save, or fewer ts: with save times spaced by a fixed step, a "
             "shorter t1), or use fewer beam elements"
             + (", or fewer `checkpoints`" if isinstance(solver, GeneralizedAlpha) else "")
+            + (
+                ", or solvers.GeneralizedAlpha (its memory grows linearly with the elements)"
+                if isinstance(solver, Implicit)
+                else ""
+            )
         )
 
 
@@ -440,7 +454,7 @@ def simulate(
             stiffening_limit,
         )
     else:
-        _check_memory(ts_np.size, n, m, None, 0)
+        _check_memory(ts_np.size, n, m, solver, 0)
         adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
         ys, y_end, result, t_end, stats = _integrate(
             model,

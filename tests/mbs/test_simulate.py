@@ -380,3 +380,21 @@ def test_solution_accessors_on_a_pendulum():
     np.testing.assert_allclose(A[:, 0, :2], np.stack([np.cos(q), -np.sin(q)], 1), atol=1e-14)
     with pytest.raises(ValueError, match="body 'bob' is not a beam"):
         sol.tip_deflection("bob")
+
+
+def test_the_implicit_solvers_jacobian_counts_against_the_memory(monkeypatch):
+    """The implicit route's Newton Jacobian (a jacfwd over the 2n states, working set ~14.4
+    (2n)^3 bytes: measured 13.5 GB peak at 80 elements, one 24.8 TB buffer at 1000) is in
+    the estimate: 100 spin-up elements (1200 states, 24.9 GB) do not fit a 24 GiB machine,
+    and the message names the alternative; generalized-alpha's memory is not cubic."""
+    from jflex.examples import spin_up_beam
+
+    sim = importlib.import_module("jflex.simulate")
+    monkeypatch.setattr(sim, "_physical_memory", lambda: 24 * 2**30)
+    model = spin_up_beam(n_elements=100)
+    with pytest.raises(ValueError) as err:
+        jflex.simulate(model, 0.01, n_save=2)
+    msg = str(err.value)
+    assert "the implicit solver's Newton Jacobian over 1200 states 23.2 GiB" in msg, msg
+    assert "solvers.GeneralizedAlpha" in msg
+    sim._check_memory(2, model.n_coords, 0, jflex.solvers.GeneralizedAlpha(), 100)  # fits
