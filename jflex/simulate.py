@@ -286,12 +286,14 @@ def _gib(b) -> str:
     return f"{b / 2**30:.3g} GiB"
 
 
-def _check_memory(n_ts, n, m, solver, max_steps):
+def check_memory(n_ts, n, m, solver, max_steps, *, batch: int = 1, extra: tuple = ()):
     """ValueError before a run whose arrays would take more than MEMORY_FRACTION of the
     machine's memory: the saved trajectory (n_ts x 2n float64, and about two working
     copies of it: the integrator's save buffer and the Solution's q, qd), plus the
-    generalized-alpha loop's reverse-mode checkpoints (`generalized_alpha.memory_bytes`).
-    A jax.vmap batch multiplies this by its size (not known here)."""
+    generalized-alpha loop's reverse-mode checkpoints (`generalized_alpha.memory_bytes`)
+    and the implicit route's Newton Jacobian; times `batch` (the members of one vmapped
+    run), plus `extra` = (bytes, what) held beside it. simulate itself cannot see a
+    jax.vmap batch: a batched study calls this with its size (e.g. `jflex.sweep`)."""
     total = _physical_memory()
     if not total:
         return
@@ -307,6 +309,12 @@ def _check_memory(n_ts, n, m, solver, max_steps):
         if ckpt:
             parts.append(f"generalized-alpha reverse-mode checkpoints {_gib(ckpt)}")
         need += ckpt
+    if batch > 1:
+        need *= batch
+        parts = [f"{batch} members x ({'; '.join(parts)})"]
+    if extra:
+        need += extra[0]
+        parts.append(f"{extra[1]} {_gib(extra[0])}")
     if need > MEMORY_FRACTION * total:
         raise ValueError(
             f"simulate: the run would allocate about {_gib(need)} ({'; '.join(parts)}), "
@@ -401,7 +409,7 @@ def simulate(
     n, m = model.n_coords, model.n_constraints
     if ts is None:
         n_save = _count("n_save", n_save)
-        _check_memory(n_save, n, m, None, 0)  # before the save times themselves
+        check_memory(n_save, n, m, None, 0)  # before the save times themselves
         ts_np = np.linspace(t0f, t1f, n_save)
     else:
         ts_np = np.asarray(ts, dtype=float)
@@ -442,7 +450,7 @@ def simulate(
         if known is not None:
             q = 1 << max(0, (known + 2).bit_length() - 4)
             budget = min(budget, -(-(known + 2) // q) * q)
-        _check_memory(ts_np.size, n, m, solver, budget)
+        check_memory(ts_np.size, n, m, solver, budget)
         ys, y_end, result, t_end, stats = _integrate_generalized_alpha(
             model,
             jnp.concatenate([q0, qd0]),
@@ -454,7 +462,7 @@ def simulate(
             stiffening_limit,
         )
     else:
-        _check_memory(ts_np.size, n, m, solver, 0)
+        check_memory(ts_np.size, n, m, solver, 0)
         adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
         ys, y_end, result, t_end, stats = _integrate(
             model,

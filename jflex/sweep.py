@@ -223,6 +223,7 @@ def sweep(
     from .reproduce import (
         _versions,
         make_solver,
+        out_of_memory_as_error,
         reference_spacing,
         resolve_parameters,
         save_times,
@@ -289,6 +290,19 @@ def sweep(
     timings = {"build_s": time.perf_counter() - t}
 
     n, n_ts = len(models), ts.size
+    from .simulate import check_memory
+
+    for idx in groups.values():  # each batch of a group, and the stacked outputs of all
+        m = models[idx[0]]
+        check_memory(
+            n_ts,
+            m.n_coords,
+            m.n_constraints,
+            solver_obj,
+            int(100_000 if max_steps is None else max_steps),
+            batch=len(idx) if batch_size is None else min(int(batch_size), len(idx)),
+            extra=(n * n_ts * len(out_names) * 8, f"{n} variants' outputs"),
+        )
     outs = {k: np.full((n, n_ts), np.nan) for k in out_names}
     result = np.zeros(n, dtype=int)
     t_end = np.zeros(n)
@@ -315,16 +329,17 @@ def sweep(
         for idx, bs in chunks:
             tb = time.perf_counter()
             padded = idx + [idx[-1]] * (bs - len(idx))
-            o, res, te, st = _run_batch(
-                _stack([models[i] for i in padded]),
-                ex.initial_state,
-                ex.outputs,
-                t1,
-                tuple(float(x) for x in ts),
-                solver_obj,
-                int(100_000 if max_steps is None else max_steps),
-            )
-            jax.block_until_ready((o, res))
+            with out_of_memory_as_error(models[idx[0]], f"a batch of {bs} variants"):
+                o, res, te, st = _run_batch(
+                    _stack([models[i] for i in padded]),
+                    ex.initial_state,
+                    ex.outputs,
+                    t1,
+                    tuple(float(x) for x in ts),
+                    solver_obj,
+                    int(100_000 if max_steps is None else max_steps),
+                )
+                jax.block_until_ready((o, res))
             k = len(idx)
             for name in out_names:
                 outs[name][idx] = np.asarray(o[name])[:k]

@@ -68,3 +68,29 @@ def test_sweep_rejects_bad_requests_before_building():
         S.sweep("spin-up", {"omega_s": [1.0]}, outputs=["tip"], out=None)
     with pytest.raises(ValueError, match="unknown implicit method"):
         S.sweep("spin-up", {"omega_s": [1.0]}, method="rk4", out=None)
+
+
+def test_a_sweep_too_large_for_the_memory_stops_before_compiling(monkeypatch):
+    """The batch multiplies the run's memory: 64 members of a 20-element implicit spin-up
+    (240 states: 14.4 x 480^3 bytes = 1.5 GB of Newton Jacobian each) exceed half of a
+    pretend 16 GiB machine, before the batch is compiled; one member fits."""
+    import importlib
+
+    from jflex.solvers import Implicit
+
+    sim = importlib.import_module("jflex.simulate")
+    monkeypatch.setattr(sim, "_physical_memory", lambda: 16 * 2**30)
+    monkeypatch.setattr(S, "_run_batch", lambda *a: pytest.fail("the batch was run"))
+    with pytest.raises(ValueError) as err:
+        S.sweep(
+            "spin-up",
+            {"omega_s": list(np.linspace(4.0, 8.0, 64))},
+            fixed={"n_elements": 20},
+            t1=0.1,
+            out=None,
+            solver="implicit",
+        )
+    msg = str(err.value)
+    assert "64 members x (" in msg and "Newton Jacobian over 240 states" in msg, msg
+    assert "64 variants' outputs" in msg
+    sim.check_memory(11, 120, 0, Implicit(), 100, batch=1)

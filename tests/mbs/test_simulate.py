@@ -397,4 +397,4 @@ def test_the_implicit_solvers_jacobian_counts_against_the_memory(monkeypatch):
     msg = str(err.value)
     assert "the implicit solver's Newton Jacobian over 1200 states 23.2 GiB" in msg, msg
     assert "solvers.GeneralizedAlpha" in msg
-    sim._check_memory(2, model.n_coords, 0, jflex.solvers.GeneralizedAlpha(), 100)  # fits
+    sim.check_memory(2, model.n_coords, 0, jflex.solvers.GeneralizedAlpha(), 100)  # fits
