@@ -16,6 +16,105 @@ import numpy as np
 
 SPINUP = dict(length=10.0, area=4e-4, density=3000.0, second_moment=2e-7, youngs_modulus=7e10)
 
+# Exudyn's solver settings of every timed run, as dotted ``exu.SimulationSettings`` paths
+# (printed next to the figures by compare_exudyn.py and written into RESULTS.md).
+# Sources: the field descriptions of exudyn 1.13.6 (``SimulationSettings().
+# GetDictionaryWithTypeInfo()``, the text of Exudyn's docs, "SimulationSettings") and
+# Exudyn's own rotating-cable example (docs/RST/Examples/ANCFrotatingCable2D.rst: modified
+# Newton, relativeTolerance 1e-6, EigenSparse). Newton stops when |residual|_2 /
+# n_coordinates <= absoluteTolerance or the residual has dropped by relativeTolerance.
+# Exudyn's default absoluteTolerance (1e-10) lies below the round-off floor of the spin-up
+# beam's residual (it grows with EA/le): Newton never meets it and, with the default
+# adaptiveStep, the step is halved and grown again all run long (4 el., 2000 steps: 24637
+# steps taken, 115314 Newton iterations). 1e-5 (about relativeTolerance x the centrifugal
+# load m omega^2 L / 2 = 2.2e3 N) is met; 1e-7 to 1e-4 give the same tip to 2e-7 m.
+# Fixed step (adaptiveStep off), so that a Newton failure stops the run instead of
+# silently shrinking the step. A Jacobian per step (modifiedNewtonJacUpdatePerStep) halves
+# the Newton iterations of the spin-up (1.5-1.9x faster, tip within 2e-6 m); it does not pay
+# on the manipulator. Linear solver: EXUdense up to 4 elements (spin-up 4 el.: 0.08 s against
+# EigenSparse's 0.10 s), EigenSparse above (equal at 8 elements, 1.4x faster at 32):
+# spinup_settings / manipulator_settings. benchmarks/exudyn_settings_check.py measures this.
+SPINUP_SETTINGS = {
+    "timeIntegration.generalizedAlpha.spectralRadius": 0.9,
+    "timeIntegration.adaptiveStep": False,
+    "timeIntegration.newton.useModifiedNewton": True,
+    "timeIntegration.newton.modifiedNewtonJacUpdatePerStep": True,
+    "timeIntegration.newton.relativeTolerance": 1e-8,
+    "timeIntegration.newton.absoluteTolerance": 1e-5,
+    "linearSolver.solverType": "EigenSparse",
+    "timeIntegration.verboseMode": 0,
+    "solution.file.write": False,
+    "solution.sensors.active": True,  # the tip sensor, stored internally (no file)
+    "show.computationTime": False,
+}
+# relativeTolerance 1e-6 as Exudyn's example (1e-8 costs 15-30 % more and moves the tip
+# < 3e-7 m; 1e-8 without an absolute tolerance stalls at the round-off floor from ~64
+# elements on)
+MANIPULATOR_SETTINGS = {
+    "timeIntegration.generalizedAlpha.spectralRadius": 0.8,
+    "timeIntegration.adaptiveStep": False,
+    "timeIntegration.newton.useModifiedNewton": True,
+    "timeIntegration.newton.relativeTolerance": 1e-6,
+    "timeIntegration.newton.absoluteTolerance": 1e-5,
+    "linearSolver.solverType": "EigenSparse",
+    "timeIntegration.verboseMode": 0,
+    "staticSolver.verboseMode": 0,
+    "solution.file.write": False,
+    "solution.sensors.active": True,
+    "show.computationTime": False,
+}
+# what the Exudyn figures in RESULTS.md up to 2026-12-14 were measured with (Exudyn's
+# defaults for the rest: absoluteTolerance 1e-10, EXUdense, adaptiveStep on); the
+# manipulator used EigenSparse from 16 elements on. For benchmarks/exudyn_settings_check.py.
+UNTUNED_SPINUP_SETTINGS = {
+    "timeIntegration.generalizedAlpha.spectralRadius": 0.9,
+    "timeIntegration.verboseMode": 0,
+    "solution.file.write": False,
+}
+UNTUNED_MANIPULATOR_SETTINGS = {
+    "timeIntegration.generalizedAlpha.spectralRadius": 0.8,
+    "timeIntegration.newton.relativeTolerance": 1e-6,
+    "timeIntegration.verboseMode": 0,
+    "staticSolver.verboseMode": 0,
+    "solution.file.write": False,
+}
+
+
+def _with_solver(settings, n_elements):
+    solver = "EXUdense" if n_elements <= 4 else "EigenSparse"
+    return {**settings, "linearSolver.solverType": solver}
+
+
+def spinup_settings(n_elements):
+    """SPINUP_SETTINGS with the linear solver for `n_elements`."""
+    return _with_solver(SPINUP_SETTINGS, n_elements)
+
+
+def manipulator_settings(n_elements):
+    """MANIPULATOR_SETTINGS with the linear solver for `n_elements`."""
+    return _with_solver(MANIPULATOR_SETTINGS, n_elements)
+
+
+def apply_settings(s, settings):
+    """Set the dotted `settings` on ``exu.SimulationSettings`` `s` (``linearSolver.solverType``
+    by its ``exu.LinearSolverType`` name); returns `s`."""
+    import exudyn as exu
+
+    for path, value in settings.items():
+        *head, leaf = path.split(".")
+        obj = s
+        for name in head:
+            obj = getattr(obj, name)
+        if leaf == "solverType" and isinstance(value, str):
+            value = getattr(exu.LinearSolverType, value)
+        setattr(obj, leaf, value)
+    return s
+
+
+def settings_text(settings):
+    """`settings` as one line, for printing next to the figures."""
+    return ", ".join(f"{k}={v}" for k, v in settings.items())
+
 
 def hub_angle(t, omega_s=6.0, T_s=15.0):
     """theta(t) of paper eq. 4.1 [rad]."""
@@ -57,21 +156,38 @@ def _tip_sensor(mbs, node):
     )
 
 
+LAST_SOLVE = {}  # solver statistics of the latest _timed_solve (steps, Newton iterations, ...)
+
+
 def _timed_solve(mbs, settings):
-    """``SolveDynamic`` with its wall and cpu times printed; returns the wall time [s]."""
+    """``SolveDynamic`` with its wall and cpu times printed; returns the wall time [s] and
+    leaves the solver's counts in LAST_SOLVE (steps taken: more than numberOfSteps when the
+    adaptive step has halved it; Newton iterations; Jacobian updates)."""
     import exudyn as exu
 
     wall, cpu = time.perf_counter(), time.process_time()
-    exu.SolveDynamic(mbs, settings)
+    exu.SolveDynamic(mbs, settings, storeSolver=True)
     wall = time.perf_counter() - wall
-    print(f"  exudyn SolveDynamic: wall {wall:.3f} s, cpu {time.process_time() - cpu:.3f} s")
+    it = mbs.sys["dynamicSolver"].it
+    LAST_SOLVE.clear()
+    LAST_SOLVE.update(
+        steps=int(it.currentStepIndex),
+        newton_iterations=int(it.newtonStepsCount),
+        jacobians=int(it.newtonJacobiCount),
+    )
+    print(
+        f"  exudyn SolveDynamic: wall {wall:.3f} s, cpu {time.process_time() - cpu:.3f} s; "
+        f"{LAST_SOLVE['steps']} steps, {LAST_SOLVE['newton_iterations']} Newton iterations, "
+        f"{LAST_SOLVE['jacobians']} Jacobians"
+    )
     return wall
 
 
-def spin_up(n_elements=8, n_steps=4000, t1=20.0, save_dt=0.01, spectral_radius=0.9, symbolic=True):
+def spin_up(n_elements=8, n_steps=4000, t1=20.0, save_dt=0.01, symbolic=True, settings=None):
     """Build and solve the flexible spin-up beam; returns (t, tip_transverse, tip_axial,
     build_s, solve_s): the tip displacement in the hub frame (as the reference CSV) and the
-    wall times of building + assembling and of ``SolveDynamic``."""
+    wall times of building + assembling and of ``SolveDynamic``. `settings`: Exudyn's solver
+    settings (default spinup_settings(n_elements))."""
     import exudyn as exu
     from exudyn.itemInterface import (
         CoordinateConstraint,
@@ -130,13 +246,12 @@ def spin_up(n_elements=8, n_steps=4000, t1=20.0, save_dt=0.01, spectral_radius=0
         mbs.AddObject(CoordinateConstraint(markerNumbers=[m_ground, m], **kw))
     sensor = _tip_sensor(mbs, nodes[-1])
     mbs.Assemble()
-    s = exu.SimulationSettings()
+    s = apply_settings(
+        exu.SimulationSettings(), spinup_settings(ne) if settings is None else settings
+    )
     s.timeIntegration.numberOfSteps = int(n_steps)
     s.timeIntegration.endTime = float(t1)
-    s.timeIntegration.generalizedAlpha.spectralRadius = spectral_radius
-    s.timeIntegration.verboseMode = 0
-    s.solutionSettings.writeSolutionToFile = False
-    s.solutionSettings.sensorsWritePeriod = save_dt
+    s.solution.sensors.writePeriod = save_dt
     t_build = time.perf_counter() - t_build
     t_solve = _timed_solve(mbs, s)
     data = np.asarray(mbs.GetSensorStoredData(sensor))
@@ -189,9 +304,8 @@ def manipulator(
     n_steps=3000,
     t1=3.0,
     save_dt=1e-3,
-    spectral_radius=0.8,
     symbolic=True,
-    sparse=None,
+    settings=None,
 ):
     """Build and solve the spatial manipulator of paper Sec. 4.3; returns (t, d, build_s, solve_s).
 
@@ -204,10 +318,9 @@ def manipulator(
     and the Tait-Bryan (xyz) angles (0, theta, beta), i.e. R_root = R_Y(theta) R_Z(beta); with
     ``symbolic`` the offsets are Exudyn symbolic user functions (C++, no Python callback per
     step), else Python callbacks. Static equilibrium (``SolveStatic``, theta = beta = 0) is the
-    initial state; then generalized-alpha, fixed step, index 3, no damping. Newton relative
-    tolerance 1e-6 (Exudyn's 1e-8 is at the round-off floor from ~64 elements on, where Newton
-    stalls and the adaptive step collapses; at 32 elements the change moves the tip < 1e-7 m);
-    ``sparse`` (default: from 16 elements on) picks Exudyn's EigenSparse over its dense solver.
+    initial state; then generalized-alpha, fixed step, index 3, no damping. `settings`:
+    Exudyn's solver settings (default manipulator_settings(n_elements): an absolute Newton
+    tolerance above the residual's round-off floor, EigenSparse above 4 elements).
 
     d [m], shape (T, 3): (tip_y_b, tip_z_b, tip_x_b_shortening) of d = R_root^T (p_tip -
     p_root) - (L, 0, 0) as the reference CSV (R_root, p_root from the prescribed angles);
@@ -317,9 +430,8 @@ def manipulator(
     )
     sensor = _tip_sensor(mbs, nodes[-1])
     mbs.Assemble()
-    s = exu.SimulationSettings()
-    s.staticSolver.verboseMode = 0
-    s.solution.file.write = False
+    settings = manipulator_settings(ne) if settings is None else settings
+    s = apply_settings(exu.SimulationSettings(), settings)
     s.solution.sensors.writePeriod = save_dt
     exu.SolveStatic(mbs, s)  # load step time 0..1: theta = beta = 0
     mbs.systemData.SetODE2Coordinates(
@@ -327,11 +439,6 @@ def manipulator(
     )
     s.timeIntegration.numberOfSteps = int(n_steps)
     s.timeIntegration.endTime = float(t1)
-    s.timeIntegration.generalizedAlpha.spectralRadius = spectral_radius
-    s.timeIntegration.verboseMode = 0
-    s.timeIntegration.newton.relativeTolerance = 1e-6
-    if n_elements >= 16 if sparse is None else sparse:
-        s.linearSolverType = exu.LinearSolverType.EigenSparse
     t_build = time.perf_counter() - t_build
     t_solve = _timed_solve(mbs, s)
     data = np.asarray(mbs.GetSensorStoredData(sensor))
