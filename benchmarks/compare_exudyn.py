@@ -247,9 +247,12 @@ def manipulator_job(cache_dir):
 def exudyn_manipulator_jobs(configs):
     """Exudyn's manipulator (benchmarks/exudyn_models.py) as whole jobs in fresh processes
     (import, build, static equilibrium, solve) for "elements:steps" configs."""
+    from exudyn_models import manipulator_settings, settings_text
+
     rows = []
     for c in configs:
         ne, ns = (int(x) for x in c.split(":"))
+        print(f"  exudyn manipulator {ne} el. settings: {settings_text(manipulator_settings(ne))}")
         (wall, build_s, solve_s), t, d = _run_job(
             _EXUDYN_MANIPULATOR_JOB, dict(os.environ), HERE, ne, ns
         )
@@ -261,6 +264,7 @@ def exudyn_manipulator_jobs(configs):
                 build=build_s,
                 solve=solve_s,
                 **manipulator_accuracy(t, d),
+                settings=manipulator_settings(ne),
             )
         )
         print(
@@ -373,9 +377,14 @@ def main(argv=None):
             f"approximation against the exact beam)"
         )
     if "exudyn" not in a.skip:
-        from exudyn_models import spin_up
+        from exudyn_models import settings_text, spin_up, spinup_settings
 
         R["exudyn_runs"] = []
+        R.setdefault("exudyn_settings", {})
+        print("\nExudyn settings (benchmarks/exudyn_models.py; check: exudyn_settings_check.py):")
+        for ne in sorted({int(c.split(":")[0]) for c in a.exudyn_configs}):
+            R["exudyn_settings"][f"spin-up {ne} el."] = spinup_settings(ne)
+            print(f"  spin-up {ne} el.: {settings_text(spinup_settings(ne))}")
         for cfg in a.exudyn_configs:
             ne, steps = (int(x) for x in cfg.split(":"))
             ws, cs = [], []

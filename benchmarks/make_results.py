@@ -229,6 +229,10 @@ def main():
         "|---|---|---|",
         *[f"| {a_} | {b_} | {c_} |" for a_, b_, c_ in rows],
         "",
+        "## Exudyn settings (benchmarks/exudyn_models.py)",
+        "",
+        *_exudyn_settings_lines(R),
+        "",
         "## compare_exudyn.py output",
         "",
         "```",
@@ -249,6 +253,24 @@ def main():
         kept = old[i:] if i >= 0 else ""
     a.out.write_text("\n".join(lines) + ("\n" + kept if kept else ""))
     print(a.out.read_text())
+
+
+def _exudyn_settings_lines(R):
+    """The Exudyn SimulationSettings of every Exudyn figure, one line per case."""
+    cases = dict(R.get("exudyn_settings", {}))
+    for r in R.get("exudyn_manipulator") or []:
+        if "settings" in r:
+            cases[f"manipulator {r['elements']} el."] = r["settings"]
+    if not cases:
+        return ["not recorded in this run (measured before issue 17's tuned settings)"]
+    lines = [
+        "Unset fields are Exudyn's defaults; `benchmarks/exudyn_settings_check.py` compares",
+        "these settings with Exudyn's defaults (peak, wall time).",
+        "",
+    ]
+    for case, st in cases.items():
+        lines.append(f"- {case}: " + ", ".join(f"`{k}={v}`" for k, v in st.items()))
+    return lines
 
 
 if __name__ == "__main__":
