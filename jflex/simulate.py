@@ -11,13 +11,13 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array, ArrayLike
 
 from ._cache import no_runtime_checks_in_trace
 from ._results import RESULTS, SimulationError
 from .mbs import assemble, constraints
-from .mbs.body import FlexibleBody
 from .mbs.model import Model
+from .mbs.monitors import deformation_ratios, monitor_code, stiffening_ratios
 from .solution import Solution
 from .solvers import generalized_alpha
 from .solvers.generalized_alpha import GeneralizedAlpha
@@ -80,27 +80,6 @@ class _StopWhenNonFinite(diffrax.AbstractAdaptiveStepSizeController):
         return (*out[:5], result)
 
 
-def deformation_ratios(model: Model, q: Float[Array, " n"]) -> Float[Array, " nb"]:
-    """Largest nodal elastic translation / length of each flexible body."""
-    out = []
-    for b, (a, e) in zip(model.bodies, model.topology.elastic_slices):
-        if isinstance(b, FlexibleBody):
-            tr = b.beam.nodal(q[a:e])[:, :3]
-            out.append(jnp.max(jnp.linalg.norm(tr, axis=1)) / b.beam.length)
-    return jnp.stack(out) if out else jnp.zeros(0)
-
-
-def stiffening_ratios(model: Model, q: Float[Array, " n"]) -> Float[Array, " nb"]:
-    """Neglected-stiffening ratio (see :meth:`jflex.fem.Beam.stiffening_ratio`) of every beam
-    with the linear formulation (0 for nonlinear beams)."""
-    out = []
-    for b, (a, e) in zip(model.bodies, model.topology.elastic_slices):
-        if isinstance(b, FlexibleBody):
-            lin = b.beam.formulation == "linear"
-            out.append(b.beam.stiffening_ratio(q[a:e]) if lin else jnp.zeros(()))
-    return jnp.stack(out) if out else jnp.zeros(0)
-
-
 @eqx.filter_jit  # traced once, reused by every stage, the Jacobian and the event check
 def _vector_field(t, y, args):
     model, stab = args
@@ -113,34 +92,6 @@ def _vector_field(t, y, args):
     return jnp.concatenate([qd, qdd])
 
 
-def _momentum_jump(model, y, tk):
-    """Velocity after an impulsive rate jump of a driver at tk (generalized momentum kept)."""
-    n = model.n_coords
-    q, qd = y[:n], y[n:]
-    eps = 1e-9
-    dp = assemble.generalized_momentum_bias(model, q, tk + eps) - (
-        assemble.generalized_momentum_bias(model, q, tk - eps)
-    )
-    M = assemble.mass_matrix(model, q, tk)
-    dqd = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(M), dp)
-    qd = constraints.project_velocity(model, q, qd - dqd, tk + eps, M)
-    return jnp.concatenate([q, qd])
-
-
-def _monitor_code(model, y, limit, stiff_limit):
-    """RESULTS code of the monitors for a state y (successful when acceptable)."""
-    n = model.n_coords
-    code = jnp.asarray(RESULTS.successful._value, dtype=jnp.int32)
-    r = stiffening_ratios(model, y[:n])
-    if stiff_limit is not None and r.size:
-        code = jnp.where(jnp.any(r > stiff_limit), RESULTS.stiffening_limit._value, code)
-    r = deformation_ratios(model, y[:n])
-    if limit is not None and r.size:
-        code = jnp.where(jnp.any(r > limit), RESULTS.deformation_limit._value, code)
-    code = jnp.where(jnp.all(jnp.isfinite(y)), code, RESULTS.non_finite._value)
-    return code.astype(jnp.int32)
-
-
 @eqx.filter_jit
 def _integrate_generalized_alpha(model, y0, ts, bounds, method, max_steps, limit, stiff_limit):
     return generalized_alpha.integrate(
@@ -150,7 +101,7 @@ def _integrate_generalized_alpha(model, y0, ts, bounds, method, max_steps, limit
         bounds,
         method,
         max_steps,
-        lambda q, y: _monitor_code(model, y, limit, stiff_limit),
+        lambda q, y: monitor_code(model, y, limit, stiff_limit),
     )
 
 
@@ -181,7 +132,11 @@ def _integrate(
         y_in, result, t_end, ys_out, stats = carry
         ta, tb = bounds[k], bounds[k + 1]
         # no rate jump (one segment): don't compile the momentum jump
-        y = jnp.where(k > 0, _momentum_jump(model, y_in, ta), y_in) if n_seg > 1 else y_in
+        y = (
+            jnp.where(k > 0, constraints.momentum_jump(model, y_in, ta), y_in)
+            if n_seg > 1
+            else y_in
+        )
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(_vector_field),
             solver.diffrax_solver(),

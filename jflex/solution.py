@@ -53,7 +53,7 @@ class Solution(eqx.Module):
         model, (d_lim, s_lim) = self.model, self.limits
         detail = ""
         if code in (RESULTS.deformation_limit._value, RESULTS.stiffening_limit._value):
-            from .simulate import deformation_ratios, stiffening_ratios
+            from .mbs.monitors import deformation_ratios, stiffening_ratios
 
             names = model.flexible_bodies()
             if code == RESULTS.deformation_limit._value:

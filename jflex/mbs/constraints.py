@@ -244,3 +244,17 @@ def cut_joint_frames(model: Model, q, t) -> Float[Array, "k 3 3"]:
     if not model.cut_joints:
         return jnp.zeros((0, 3, 3), dtype=q.dtype)
     return jnp.stack([Ac for (_, _, _, Ac) in _cut_frames(model, q, t)])
+
+
+def momentum_jump(model: Model, y: Float[Array, " 2n"], tk) -> Float[Array, " 2n"]:
+    """Velocity after an impulsive rate jump of a driver at tk (generalized momentum kept)."""
+    n = model.n_coords
+    q, qd = y[:n], y[n:]
+    eps = 1e-9
+    dp = assemble.generalized_momentum_bias(model, q, tk + eps) - (
+        assemble.generalized_momentum_bias(model, q, tk - eps)
+    )
+    M = assemble.mass_matrix(model, q, tk)
+    dqd = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(M), dp)
+    qd = project_velocity(model, q, qd - dqd, tk + eps, M)
+    return jnp.concatenate([q, qd])

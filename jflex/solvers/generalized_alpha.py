@@ -434,8 +434,6 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
 
     Returns (ys (T, 2n) with inf where not reached, y_end, result, t_end, stats, lam_end).
     """
-    from ..simulate import _momentum_jump  # the same impulsive restart as the ODE route
-
     model = model.with_constants()
     n = model.n_coords
     _, _, _, beta = method.coefficients()
@@ -563,7 +561,9 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         y_new = jnp.concatenate([q, qd])
         at_jump = at_jump & ~init & valid
         if interior.size:
-            y_jump = jax.lax.cond(at_jump, lambda: _momentum_jump(model, y_new, t1), lambda: y_new)
+            y_jump = jax.lax.cond(
+                at_jump, lambda: constraints.momentum_jump(model, y_new, t1), lambda: y_new
+            )
             q, qd = y_jump[:n], y_jump[n:]
             if not open_tree:  # open trees: the next iteration's h = 0 solve
                 qddj, lamj = jax.lax.cond(

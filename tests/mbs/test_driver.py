@@ -19,7 +19,7 @@ from mbs_models import hub_and_arm as _hub_and_arm
 import jflex
 from jflex import mbs
 from jflex.mbs import assemble
-from jflex.simulate import _momentum_jump
+from jflex.mbs.constraints import momentum_jump
 
 
 @eqx.filter_jit
@@ -151,16 +151,16 @@ def _momentum(model, q, qd, t):
     return jax.grad(lambda v: assemble.kinetic_energy(model, q, v, t))(qd)
 
 
-def test_momentum_jump_conserves_generalized_momentum():
+def testmomentum_jump_conserves_generalized_momentum():
     """Off the hub's axis the arm's rate does change at the jump; what is kept is its
     generalized momentum dT/dqd (the impulsive hub torque does no work on the free
-    coordinate). Checked on `_momentum_jump` at several states, and the change is not
+    coordinate). Checked on `momentum_jump` at several states, and the change is not
     small, so keeping qd instead would fail."""
     model = _hub_and_arm(rim=(0.5, 0.2, 0.0))
     eps = 1e-9  # just before / just after the jump (the driver's rate switches there)
     for q, qd in [(0.2, 1.5), (-1.0, 0.0), (2.5, -3.0)]:
         q, qd = jnp.array([q]), jnp.array([qd])
-        y = eqx.filter_jit(_momentum_jump)(model, jnp.concatenate([q, qd]), T_JUMP)
+        y = eqx.filter_jit(momentum_jump)(model, jnp.concatenate([q, qd]), T_JUMP)
         np.testing.assert_array_equal(y[:1], q)  # positions are continuous
         p0 = _momentum(model, q, qd, T_JUMP - eps)
         p1 = _momentum(model, q, y[1:], T_JUMP + eps)

@@ -23,7 +23,7 @@ from mbs_models import (
 import jflex
 from jflex import mbs
 from jflex._results import result_code
-from jflex.simulate import deformation_ratios, stiffening_ratios
+from jflex.mbs.monitors import deformation_ratios, stiffening_ratios
 
 PEND_TS = np.linspace(0.0, 1.0, N_PEND)
 
