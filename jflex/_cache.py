@@ -1,44 +1,31 @@
 """JAX's persistent compilation cache for jflex: a second process with the same model
 structure loads the compiled `simulate` from disk instead of compiling it again.
 
-On by default (``import jflex`` calls :func:`enable_compilation_cache`). Control it with
-environment variables set before the import:
-
-- ``JFLEX_NO_CACHE=1``: leave the cache off (jflex changes no JAX cache setting).
-- ``JFLEX_CACHE_DIR=/some/dir``: put it there (default ``$XDG_CACHE_HOME/jflex/jax``, i.e.
-  ``~/.cache/jflex/jax``).
-
-If JAX's own ``jax_compilation_cache_dir`` is already set (e.g. by ``JAX_COMPILATION_CACHE_DIR``)
-jflex keeps it. At run time use :func:`enable_compilation_cache` (another directory) or
-:func:`disable_compilation_cache`; entries are keyed by the compiled program, JAX/XLA version
-and device, so a stale entry is never used, and deleting the directory is always safe.
+The switches (``JFLEX_NO_CACHE``, ``JFLEX_CACHE_DIR``, :func:`jflex.enable_compilation_cache`,
+:func:`jflex.disable_compilation_cache`) and their reasons are in :mod:`jflex.settings`;
+this module holds the JAX configuration they set. Entries are keyed by the compiled
+program, JAX/XLA version and device, so a stale entry is never used, and deleting the
+directory is always safe.
 """
 
 from __future__ import annotations
 
 import contextlib
 import importlib.util
-import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import jax
 
-# Programs compiling faster than this are not written: loading costs a file read, and
-# jflex's own programs (simulate, static solves, accessors) take 0.3 s to minutes.
+from . import _internals
+
+# Programs compiling faster than this are not written: loading costs a file read, while
+# jflex's own programs (simulate, static solves, accessors) compile for longer.
 MIN_COMPILE_TIME_S = 0.2
 # With the `filelock` package (a jflex dependency) the cache is an LRU directory bounded to
 # this size, written under a lock (safe for concurrent processes); JAX refuses the bound
 # without it, and then the directory is unbounded: delete it at will.
 MAX_SIZE_BYTES = 2 * 1024**3
-
-
-def default_cache_dir() -> Path:
-    """``$JFLEX_CACHE_DIR``, else ``$XDG_CACHE_HOME/jflex/jax`` (``~/.cache/jflex/jax``)."""
-    env = os.environ.get("JFLEX_CACHE_DIR")
-    if env:
-        return Path(env).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "jflex" / "jax"
 
 
 def _reset() -> None:
@@ -48,41 +35,32 @@ def _reset() -> None:
     cc.reset_cache()
 
 
-def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path:
-    """Turn JAX's persistent compilation cache on, in `path` (default
-    :func:`default_cache_dir`); returns the directory used."""
-    d = Path(path).expanduser() if path is not None else default_cache_dir()
-    d.mkdir(parents=True, exist_ok=True)
-    jax.config.update("jax_compilation_cache_dir", str(d))
+def turn_on(directory: Path) -> Path:
+    """Point JAX's persistent compilation cache at `directory` (created) and enable it."""
+    directory.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(directory))
     jax.config.update("jax_enable_compilation_cache", True)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME_S)
     if importlib.util.find_spec("filelock") is not None:  # JAX needs it for the LRU bound
         jax.config.update("jax_compilation_cache_max_size", MAX_SIZE_BYTES)
     _reset()
-    return d
+    return directory
 
 
-def disable_compilation_cache() -> None:
-    """Turn the persistent compilation cache off for the rest of the process."""
+def turn_off() -> None:
+    """Disable JAX's persistent compilation cache for the rest of the process."""
     jax.config.update("jax_enable_compilation_cache", False)
     _reset()
 
 
-def _enable_at_import() -> None:
-    """What ``import jflex`` does: honour JFLEX_NO_CACHE and a JAX cache dir already set;
-    never fail the import (a read-only home only loses the cache)."""
-    if os.environ.get("JFLEX_NO_CACHE", "0") not in ("", "0"):
-        return
-    if jax.config.jax_compilation_cache_dir and "JFLEX_CACHE_DIR" not in os.environ:
-        return
-    try:
-        enable_compilation_cache()
-    except OSError:
-        pass
+def in_use() -> Path | None:
+    """The directory JAX's persistent cache uses now (None when it is off)."""
+    d = jax.config.jax_compilation_cache_dir
+    return Path(d) if d and jax.config.jax_enable_compilation_cache else None
 
 
 @contextlib.contextmanager
-def no_runtime_checks_in_trace():
+def no_runtime_checks_in_trace() -> Iterator[None]:
     """Trace diffrax without its runtime re-checks of the save times.
 
     ``diffrax.diffeqsolve`` re-validates ``SaveAt(ts=...)`` at run time with
@@ -90,15 +68,13 @@ def no_runtime_checks_in_trace():
     with host callbacks to the persistent cache. jflex validates its save times in Python
     before tracing (sorted, within [t0, t1], clipped to each segment), so the checks cannot
     fire; equinox's "nan" mode emits no callback. Only affects code traced inside the block.
+    Where equinox's internal has moved (:func:`jflex._internals.equinox_errors_as_nan`) it
+    warns once and keeps equinox's checks (the program is then not cached).
     """
-    import equinox._errors as errors
-
-    old = getattr(errors, "EQX_ON_ERROR", None)
-    if old is None:  # equinox changed its internals: keep its behaviour, lose the cache
+    missing = _internals.equinox_errors_patchable()
+    if missing is not None:
+        _internals.warn(missing)
         yield
         return
-    errors.EQX_ON_ERROR = "nan"
-    try:
+    with _internals.equinox_errors_as_nan():
         yield
-    finally:
-        errors.EQX_ON_ERROR = old

@@ -20,18 +20,23 @@ carry batch dimensions by a loop (``lax.map``) over the batch of the same primit
 them, which lowers to jaxlib's LAPACK call with a batch of one, run inline. Unbatched calls
 keep jaxlib's lowering. Each member's result is that of its unbatched call. (XLA's own
 ``TriangularSolve``, used here for batched triangular solves before, costs more than the
-loop from n = 32 up.) ``import jflex`` installs it; set ``JFLEX_LAPACK_BATCHED=1`` to keep
-jaxlib's lowering. It reaches into JAX's private lowering registry
-(``jax._src.interpreters.mlir``, ``jax._src.lax.linalg``, as of jax 0.10.2) and leaves
-jaxlib's lowering in place where those names are missing.
+loop from n = 32 up.) ``import jflex`` installs it where the installed jaxlib has the
+fan-out (:func:`jflex._internals.lapack_fan_out`); set ``JFLEX_LAPACK_BATCHED=1`` to keep
+jaxlib's lowering (:mod:`jflex.settings`). The registry it changes is private to JAX; every
+access goes through :mod:`jflex._internals`, and where it is missing jaxlib's lowering stays
+in place with an :class:`~jflex._internals.InternalsWarning`.
 """
 
 from __future__ import annotations
 
 import math
-import os
 
-_installed = False
+from jax import lax
+
+from . import _internals
+
+# What install() did: "looped" (installed), "not installed", or why not
+state = "not installed"
 
 # Primitives of jax._src.lax.linalg lowered to batched LAPACK custom calls on CPU (jax
 # 0.10.2), with the rank of the core (unbatched) form of their first operand.
@@ -58,7 +63,7 @@ def _batch_shape(ctx, core_rank):
     return tuple(shape[: len(shape) - core_rank])
 
 
-def _looped_lowering(primitive, lapack, core_rank, lax, mlir):
+def _looped_lowering(primitive, lapack, core_rank):
     """A CPU lowering of ``primitive`` that loops over the batch, calling ``lapack`` (jaxlib's
     rule) on each member, and ``lapack`` itself where there is no batch to split."""
 
@@ -71,35 +76,40 @@ def _looped_lowering(primitive, lapack, core_rank, lax, mlir):
         outs = [y.reshape(batch + y.shape[1:]) for y in outs]
         return outs if primitive.multiple_results else outs[0]
 
-    looped = mlir.lower_fun(member_loop, multiple_results=primitive.multiple_results)
+    looped = _internals.lower_fun(member_loop, multiple_results=primitive.multiple_results)
 
     def lowering(ctx, *args, **params):
         if math.prod(_batch_shape(ctx, core_rank)) <= 1:
             return lapack(ctx, *args, **params)
         return looped(ctx, *args, **params)
 
+    lowering.jflex_looped = True  # marks jflex's rule (tests, settings.describe)
     return lowering
 
 
-def install() -> None:
-    """Register the CPU lowerings described above (idempotent)."""
-    global _installed
-    if _installed or os.environ.get("JFLEX_LAPACK_BATCHED", "0") not in ("", "0"):
-        return
+def install(jaxlib_version: str | None = None) -> str:
+    """Register the CPU lowerings described above where `jaxlib_version` (default: the
+    installed one) needs them; idempotent. Returns :data:`state`: ``"looped"``, or why
+    jaxlib's lowering stays (a missing internal also warns; a primitive missing from JAX
+    keeps jaxlib's lowering, the others are looped)."""
+    global state
+    if state == "looped":
+        return state
+    if not _internals.lapack_fan_out(jaxlib_version):
+        version = jaxlib_version or _internals.installed_version("jaxlib")
+        state = f"jaxlib's (not needed: jaxlib {version} runs batched LAPACK calls inline)"
+        return state
     try:
-        from jax import lax
-        from jax._src.interpreters import mlir
-        from jax._src.lax import linalg
-
-        registry = mlir._platform_specific_lowerings["cpu"]
-    except (ImportError, AttributeError, KeyError):  # JAX reorganised its internals
-        return
-    rules = {}
-    for name, core_rank in _LOOPED.items():
-        primitive = getattr(linalg, name, None)
-        entry = registry.get(primitive) if primitive is not None else None
-        if entry is not None and callable(getattr(entry, "rule", None)):
-            rules[primitive] = _looped_lowering(primitive, entry.rule, core_rank, lax, mlir)
+        found = _internals.cpu_linalg_lowerings(_LOOPED)
+    except _internals.MissingInternal as e:
+        _internals.warn(e)
+        state = f"jaxlib's (unavailable: {e})"
+        return state
+    rules = {
+        primitive: _looped_lowering(primitive, rule, _LOOPED[name])
+        for name, (primitive, rule) in found.items()
+    }
     for primitive, rule in rules.items():
-        mlir.register_lowering(primitive, rule, platform="cpu")
-    _installed = True
+        _internals.register_cpu_lowering(primitive, rule)
+    state = "looped"
+    return state
