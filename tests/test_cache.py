@@ -73,3 +73,22 @@ def test_second_process_loads_simulate_from_disk(cache_dir):
     fresh = _run({"JFLEX_NO_CACHE": "1"}, q0="0.5")
     assert fresh["dir"] is None and fresh["hits"] == 0 and fresh["misses"] == 0
     assert second["q_end"] == fresh["q_end"]
+
+
+def test_enable_and_disable_at_run_time(tmp_path):
+    import jax
+
+    import jflex
+    from jflex import _cache
+
+    before = (jax.config.jax_compilation_cache_dir, jax.config.jax_enable_compilation_cache)
+    try:
+        d = jflex.enable_compilation_cache(tmp_path / "cache")
+        assert d == tmp_path / "cache" and d.is_dir()
+        assert jflex.settings.describe()["compilation_cache"] == str(d)
+        jflex.disable_compilation_cache()
+        assert jflex.settings.describe()["compilation_cache"] is None
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before[0])
+        jax.config.update("jax_enable_compilation_cache", before[1])
+        _cache._reset()

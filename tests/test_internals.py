@@ -1,0 +1,156 @@
+"""jflex._internals: the private JAX/equinox internals are in effect where they should be,
+and a missing internal or an unaffected version gives a clear warning or skips the patch
+instead of failing deep inside a run; jflex.settings reports what is in effect."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import equinox._errors
+import jax
+import pytest
+from jax._src.interpreters import mlir
+from jax._src.lax import linalg
+
+import jflex
+from jflex import _cache, _internals, _lapack, settings
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_version_tuple():
+    assert _internals.version_tuple("0.10.2") == (0, 10, 2)
+    assert _internals.version_tuple("0.11.0.dev20260101+cuda") == (0, 11, 0)
+    with pytest.raises(ValueError, match="not a version"):
+        _internals.version_tuple("dev")
+
+
+@pytest.mark.parametrize(
+    "version, affected",
+    [("0.9.0", False), ("0.9.1", True), ("0.10.2", True), ("0.11.0", True), ("0.11.1", False)],
+)
+def test_lapack_fan_out_versions(version, affected):
+    assert _internals.lapack_fan_out(version) is affected
+
+
+def test_looped_lowering_is_in_effect_on_the_installed_jaxlib():
+    assert _internals.lapack_fan_out()  # the installed jaxlib (0.10.2) has the fan-out
+    assert _lapack.state == "looped" and settings.describe()["lapack_lowering"] == "looped"
+    for name in _lapack._LOOPED:
+        rule = _internals.cpu_lowering_rule(getattr(linalg, name))
+        assert getattr(rule, "jflex_looped", False), name
+
+
+def _no_register(*args):
+    raise AssertionError("registered a lowering")
+
+
+def test_a_jaxlib_without_the_fan_out_keeps_its_lowering(monkeypatch):
+    monkeypatch.setattr(_lapack, "state", "not installed")
+    monkeypatch.setattr(_internals, "register_cpu_lowering", _no_register)
+    state = _lapack.install(jaxlib_version="0.12.0")
+    assert state.startswith("jaxlib's (not needed: jaxlib 0.12.0")
+
+
+def test_a_missing_lowering_registry_warns_naming_the_versions(monkeypatch):
+    monkeypatch.delattr(mlir, "_platform_specific_lowerings")
+    with pytest.raises(_internals.MissingInternal, match=r"jax 0\.10\.2.*JFLEX_LAPACK_BATCHED"):
+        _internals.cpu_linalg_lowerings(["lu_p"])
+    monkeypatch.setattr(_lapack, "state", "not installed")
+    monkeypatch.setattr(_internals, "register_cpu_lowering", _no_register)
+    monkeypatch.setattr(_internals, "_warn_once", _internals._warn_once.__wrapped__)
+    with pytest.warns(_internals.InternalsWarning, match="_platform_specific_lowerings"):
+        state = _lapack.install(jaxlib_version="0.10.2")
+    assert state.startswith("jaxlib's (unavailable:")
+
+
+def test_a_missing_primitive_is_left_out_with_a_warning(monkeypatch):
+    monkeypatch.delattr(linalg, "geqp3_p")
+    monkeypatch.setattr(_internals, "_warn_once", _internals._warn_once.__wrapped__)
+    with pytest.warns(_internals.InternalsWarning, match="linalg.geqp3_p"):
+        found = _internals.cpu_linalg_lowerings(["lu_p", "geqp3_p"])
+    assert list(found) == ["lu_p"] and found["lu_p"][0] is linalg.lu_p
+
+
+def test_equinox_error_mode_is_nan_only_inside_the_block():
+    assert _internals.equinox_errors_patchable() is None
+    before = equinox._errors.EQX_ON_ERROR
+    with _cache.no_runtime_checks_in_trace():
+        assert equinox._errors.EQX_ON_ERROR == "nan"
+    assert equinox._errors.EQX_ON_ERROR == before
+    assert settings.describe()["equinox_errors_in_trace"] == "nan"
+
+
+def test_equinox_error_mode_is_restored_after_an_exception():
+    before = equinox._errors.EQX_ON_ERROR
+    with pytest.raises(KeyError), _cache.no_runtime_checks_in_trace():
+        raise KeyError
+    assert equinox._errors.EQX_ON_ERROR == before
+
+
+def test_a_moved_equinox_internal_warns_and_keeps_equinox_checks(monkeypatch):
+    monkeypatch.delattr(equinox._errors, "EQX_ON_ERROR")
+    err = _internals.equinox_errors_patchable()
+    assert isinstance(err, _internals.MissingInternal)
+    assert "EQX_ON_ERROR" in str(err) and "equinox 0.13.8" in str(err)
+    with pytest.raises(_internals.MissingInternal):
+        with _internals.equinox_errors_as_nan():
+            pass
+    monkeypatch.setattr(_internals, "_warn_once", _internals._warn_once.__wrapped__)
+    with pytest.warns(_internals.InternalsWarning, match="EQX_ON_ERROR"):
+        with _cache.no_runtime_checks_in_trace():
+            pass
+    assert settings.describe()["equinox_errors_in_trace"].startswith("equinox's (")
+
+
+def test_an_equinox_that_no_longer_reads_the_global_is_refused(monkeypatch):
+    monkeypatch.setattr(equinox._errors, "branched_error_if_impl", lambda *a, **k: None)
+    assert isinstance(_internals.equinox_errors_patchable(), _internals.MissingInternal)
+
+
+def test_describe_reports_what_is_in_effect():
+    d = settings.describe()
+    assert d["float64"] is True and jax.config.jax_enable_x64
+    assert d["compilation_cache"] == jax.config.jax_compilation_cache_dir
+    assert set(d["versions"]) == {"jax", "jaxlib", "equinox"}
+    assert set(d["environment"]) <= set(settings.ENVIRONMENT)
+    assert jflex.enable_compilation_cache is settings.enable_compilation_cache
+    assert jflex.disable_compilation_cache is settings.disable_compilation_cache
+
+
+def test_default_cache_dir(monkeypatch, tmp_path):
+    monkeypatch.setenv("JFLEX_CACHE_DIR", str(tmp_path / "c"))
+    assert settings.default_cache_dir() == tmp_path / "c"
+    monkeypatch.delenv("JFLEX_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert settings.default_cache_dir() == tmp_path / "jflex" / "jax"
+
+
+_DESCRIBE = "import json, jflex; print(json.dumps(jflex.settings.describe()))"
+
+
+def test_environment_variables_leave_each_setting_out():
+    env = {
+        "PATH": "/usr/bin:/bin",
+        "PYTHONPATH": str(ROOT),
+        "HOME": "/nonexistent-home",
+        "JFLEX_FLOAT32": "1",
+        "JFLEX_NO_CACHE": "1",
+        "JFLEX_LAPACK_BATCHED": "1",
+    }
+    out = subprocess.run(
+        [sys.executable, "-W", "error::RuntimeWarning", "-c", _DESCRIBE],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    d = json.loads(out.stdout.strip().splitlines()[-1])
+    assert d["float64"] is False and d["compilation_cache"] is None
+    assert d["lapack_lowering"] == "jaxlib's (JFLEX_LAPACK_BATCHED=1)"
+    assert d["environment"] == {
+        k: "1" for k in ("JFLEX_FLOAT32", "JFLEX_NO_CACHE", "JFLEX_LAPACK_BATCHED")
+    }
