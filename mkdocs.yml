@@ -17,6 +17,7 @@ nav:
       - Solvers: api/solvers.md
       - Examples registry: api/examples.md
       - Results, sweeps and export: api/output.md
+      - Process settings: api/settings.md
 plugins:
   - search
   - mkdocstrings:

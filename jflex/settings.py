@@ -1,31 +1,28 @@
 """The process-wide settings ``import jflex`` applies, in one place.
 
 Importing jflex calls :func:`apply` once. It changes three things in the process, each for
-a reason and each with an environment variable (read at import) to leave it out:
+a reason and each with an environment variable (read at import) that leaves it out:
 
-``jax_enable_x64`` (float64). Set ``JFLEX_FLOAT32=1`` to keep JAX's float32 default.
-    The stiff beam models need float64: in float32 the implicit solvers take far more
-    steps or hit the step limit.
-
-JAX's persistent compilation cache, in :func:`default_cache_dir`. Set ``JFLEX_NO_CACHE=1``
-    to leave JAX's cache settings alone, ``JFLEX_CACHE_DIR=/path`` to move it. A second
-    process with the same model structure (any parameter values) then loads the compiled
-    ``simulate`` from disk instead of compiling it again. If JAX's own
-    ``jax_compilation_cache_dir`` is already set (e.g. by ``JAX_COMPILATION_CACHE_DIR``)
-    and ``JFLEX_CACHE_DIR`` is not, jflex keeps JAX's. A directory that cannot be created
-    (a read-only home) only loses the cache. At run time use
-    :func:`enable_compilation_cache` / :func:`disable_compilation_cache`.
-
-A looped CPU lowering of batched linear algebra (:mod:`jflex._lapack`). Set
-    ``JFLEX_LAPACK_BATCHED=1`` to keep jaxlib's. jaxlib 0.9.1 to 0.11.0 spread batched
-    LAPACK calls over XLA's thread pool in a way that deadlocks under ``vmap`` (e.g. a
-    Campbell diagram on 2 cores); jflex lowers them as a loop of unbatched calls instead,
-    with the same results. Only installed for those jaxlib versions.
+- **float64** (``jax_enable_x64``); ``JFLEX_FLOAT32=1`` keeps JAX's float32 default. The
+  stiff beam models need float64: in float32 the implicit solvers take far more steps or
+  hit the step limit.
+- **JAX's persistent compilation cache**, in :func:`default_cache_dir`; ``JFLEX_NO_CACHE=1``
+  leaves JAX's cache settings alone, ``JFLEX_CACHE_DIR=/path`` moves it. A second process
+  with the same model structure (any parameter values) loads the compiled ``simulate`` from
+  disk instead of compiling it again. If JAX's own ``jax_compilation_cache_dir`` is already
+  set (e.g. by ``JAX_COMPILATION_CACHE_DIR``) and ``JFLEX_CACHE_DIR`` is not, jflex keeps
+  JAX's. A directory that cannot be created (a read-only home) only loses the cache. At run
+  time use :func:`enable_compilation_cache` / :func:`disable_compilation_cache`.
+- **a looped CPU lowering of batched linear algebra** (:mod:`jflex._lapack`);
+  ``JFLEX_LAPACK_BATCHED=1`` keeps jaxlib's. jaxlib 0.9.1 to 0.11.0 spread batched LAPACK
+  calls over XLA's thread pool in a way that deadlocks under ``vmap`` (e.g. a Campbell
+  diagram on 2 cores); jflex lowers them as a loop of unbatched calls instead, with the same
+  results. Only installed for those jaxlib versions.
 
 While tracing ``simulate`` jflex also sets equinox's run-time error mode to ``"nan"`` (only
 inside that trace, :func:`jflex._cache.no_runtime_checks_in_trace`), so that the program has
-no host callbacks and the cache can store it. Private JAX/equinox internals behind the last
-two are all in :mod:`jflex._internals`. :func:`describe` reports what is in effect.
+no host callbacks and the cache can store it. The private JAX/equinox internals behind the
+last two are all in :mod:`jflex._internals`. :func:`describe` reports what is in effect.
 """
 
 from __future__ import annotations

@@ -115,8 +115,8 @@ register(
         reference="spatial_manipulator.csv",
         description="Spatial flexible manipulator with tip mass (paper 4.3, Fig. 10-13).",
         units={"t": "s", **_UNITS},
-        # 1 ms steps: 40x faster than Kvaerno5, which resolves the undamped axial ringing
-        # (benchmarks/RESULTS.md, bench_dae); both are 0.28 m from the reference
+        # 1 ms steps: cheaper than Kvaerno5, which resolves the undamped axial ringing
+        # (timings in benchmarks/RESULTS.md, bench_dae); both are 0.28 m from the reference
         solver="generalized-alpha",
     )
 )

@@ -19,10 +19,6 @@ from .marker import parse_marker
 from .model import GROUND, Model
 
 
-class Pose(tuple):
-    """(R (3,), A (3, 3), q_f (nf,)) of one body."""
-
-
 def _marker_global(model: Model, poses, ref: str):
     body, marker = parse_marker(ref)
     if body == GROUND:
@@ -59,15 +55,11 @@ def body_poses(model: Model, q: Float[Array, " n"], t, delta=None) -> list:
     return [tuple(p) for p in poses]
 
 
-def _flat_poses(model, q, t):
-    return [(R, A, qf) for R, A, qf in body_poses(model, q, t)]
-
-
 def body_velocities(model: Model, q, qd, t) -> list:
     """Quasi-velocity ``[R_dot, omega (body frame), q_f_dot]`` of every body."""
     t = jnp.asarray(t, dtype=q.dtype)
     poses, dposes = jax.jvp(
-        lambda q_, t_: _flat_poses(model, q_, t_), (q, t), (qd, jnp.ones_like(t))
+        lambda q_, t_: body_poses(model, q_, t_), (q, t), (qd, jnp.ones_like(t))
     )
     out = []
     for (R, A, qf), (Rd, Ad, qfd) in zip(poses, dposes):

@@ -2,7 +2,8 @@
 
 - :mod:`~jflex.studies.gradients`: a model from a parameter pytree, simulated and reduced
   to outputs as one jitted, differentiable function (:func:`trajectory`); the adjoints.
-- :mod:`~jflex.studies.batch`: ``vmap`` and device-sharded batches (:func:`sharded_map`).
+- :mod:`~jflex.studies.batch`: batches of parameter sets (:func:`stack`), mapped over all
+  devices (:func:`sharded_map`); on one device, ``jax.vmap`` of a :func:`trajectory`.
 - :mod:`~jflex.studies.identify`: least-squares identification (:func:`fit`).
 - :mod:`~jflex.studies.design`: smooth peaks, mass budgets, :func:`minimize`.
 - :mod:`~jflex.studies.linearize`: linearisation, modes, Campbell diagrams.
@@ -10,7 +11,6 @@
 
 from .batch import sharded_map as sharded_map
 from .batch import stack as stack
-from .batch import vmap_study as vmap_study
 from .design import budget_areas as budget_areas
 from .design import minimize as minimize
 from .design import smooth_peak as smooth_peak

@@ -17,11 +17,10 @@ one CPU device each (tests/studies/test_distributed.py): the gathered batch equa
 single-process ``jax.vmap`` to round-off.
 
 One CPU split into several devices (``XLA_FLAGS=--xla_force_host_platform_device_count=N``)
-is a test set-up more than a speed-up: the devices share the cores, and on a 2-core
-machine (jax 0.10.2) a 32-member spin-up batch over 2 such devices ran 1.45x faster than
-plain ``vmap``, while 256 members stalled, idle, inside XLA: a 2-element spin-up shows both
-pool threads waiting in jaxlib's batched LAPACK triangular solves, the deadlock that
-:mod:`jflex._lapack` avoids, and with it the 256 members finish.
+is a test set-up more than a speed-up: the devices share the cores. On a 2-core machine
+(jax 0.10.2) a 256-member spin-up batch over 2 such devices stalled, idle, inside XLA (both
+pool threads waiting in jaxlib's batched LAPACK triangular solves), the deadlock that
+:mod:`jflex._lapack` avoids; with it the 256 members finish.
 """
 
 from __future__ import annotations
@@ -48,11 +47,6 @@ def batch_size(batch: PyTree) -> int:
 def stack(members: list[PyTree]) -> PyTree:
     """A batch (leading axis) from a list of parameter pytrees of one structure."""
     return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x, dtype=float) for x in xs]), *members)
-
-
-def vmap_study(f: Callable[[PyTree], PyTree], batch: PyTree) -> PyTree:
-    """``jax.vmap(f)(batch)`` on the default device: f over every member at once."""
-    return jax.vmap(f)(batch)
 
 
 @functools.lru_cache(maxsize=16)

@@ -44,7 +44,7 @@ def _batch(n):
 def test_vmap_equals_python_loop():
     f = studies.trajectory(_build, _out, T1, ts=TS, solver=SOLVER)
     batch = _batch(16)
-    batched = np.asarray(studies.vmap_study(f, batch))
+    batched = np.asarray(jax.vmap(f)(batch))
     loop = np.stack([np.asarray(f({k: v[i] for k, v in batch.items()})) for i in range(16)])
     assert batched.shape == (16, TS.size)
     # batched arithmetic differs from the unbatched one only by round-off, which can flip

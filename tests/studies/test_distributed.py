@@ -4,8 +4,7 @@ collectives), each process integrating its own members of a 5-member spin-up bat
 batch gathered in each process equals a single-process ``jax.vmap`` member by member.
 
 The workers (tests/studies/distributed_worker.py) and the reference run as 3 concurrent
-subprocesses, killed if they outlive TIMEOUT; compilation dominates (about 12 s a process
-on one free core)."""
+subprocesses, killed if they outlive TIMEOUT; compilation dominates their run time."""
 
 import os
 import socket
@@ -18,7 +17,7 @@ import numpy as np
 
 WORKER = Path(__file__).with_name("distributed_worker.py")
 ROOT = Path(__file__).resolve().parents[2]
-TIMEOUT = 300.0  # s for all 3 processes; 68-87 s seen on a 2-core machine at load 7-11
+TIMEOUT = 300.0  # s for all 3 processes: a wide margin for a loaded 2-core machine
 
 
 def _free_port() -> int:

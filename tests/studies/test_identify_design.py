@@ -27,7 +27,7 @@ T1 = 0.4
 TS = np.linspace(0.0, T1, 21)
 # fixed steps (200, h = 2 ms: omega_1 h ~ 0.08 for the stiff beam's 6 Hz first mode) in
 # the forward-differentiable loop: the data come from the same solver, so the fit is
-# self-consistent (Tsit5 at rtol 1e-8 before: 163 -> 107 s for the same checks, locally)
+# self-consistent, and the checks run faster than with the Tsit5 at rtol 1e-8 used before
 SOLVER = GeneralizedAlpha(dt=2e-3, loop="lax")
 TRUE = {"youngs_modulus": 7e10, "tip_mass": 2.0}
 # standard errors measured: E 2.1 %, tip mass 15 % (0.4 s of the lag pins the tip mass
