@@ -10,6 +10,7 @@ nav:
   - Command line: cli.md
   - Examples: examples.md
   - Result files: results.md
+  - Architecture: architecture.md
   - API reference:
       - Simulation and solution: api/simulate.md
       - Models (jflex.mbs): api/mbs.md
