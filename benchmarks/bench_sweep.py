@@ -1,5 +1,5 @@
 """`jflex sweep` (jflex.sweep.sweep: one vmapped batch) against a loop of single runs
-(jflex.reproduce.run_example), both after their compilation, on the flexible spin-up beam.
+(jflex.runner.run_example), both after their compilation, on the flexible spin-up beam.
 
     python benchmarks/bench_sweep.py [--variants 8] [--elements 1] [--t1 2] [--repeats 3]
 
@@ -20,7 +20,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import jflex  # noqa: E402,F401
-from jflex.reproduce import run_example  # noqa: E402
+from jflex.runner import run_example  # noqa: E402
 from jflex.sweep import sweep  # noqa: E402
 
 

@@ -94,9 +94,11 @@ def _nonnegative_float(text: str) -> float:
 
 
 def _add_solver_options(r) -> None:
+    from .runner.settings import solver_table
+
     r.add_argument(
         "--solver",
-        choices=("implicit", "explicit", "generalized-alpha"),
+        choices=tuple(solver_table()),
         default=None,
         help="integrator (default: the example's; generalized-alpha for the slider-crank and "
         "the spatial manipulator, implicit Kvaerno5 otherwise)",
@@ -289,6 +291,11 @@ def _err(msg: str) -> None:
     sys.stderr.write(f"jflex: error: {msg}\n")
 
 
+def _stderr_log(msg: str) -> None:
+    sys.stderr.write(msg + "\n")
+    sys.stderr.flush()
+
+
 def _cmd_list(args) -> int:
     from jflex.examples import EXAMPLES, get_example
     from jflex.examples._registry import DOMAINS
@@ -318,12 +325,12 @@ def _cmd_list(args) -> int:
 def _cmd_run(args) -> int:
     from jflex.examples import get_example
 
-    from .reproduce import format_run, parse_value, run_example
+    from .runner import RunSpec, format_run, parse_value, run
 
     ex = get_example(args.example)
     params = {k: parse_value(v) for k, v in _overrides(args).items()}
-    ex.check_names(params)  # types and values: run_example, before anything compiles
-    res = run_example(
+    ex.check_names(params)  # types and values: run's plan, before anything compiles
+    spec = RunSpec(
         ex,
         params,
         t1=args.t1,
@@ -339,8 +346,8 @@ def _cmd_run(args) -> int:
         vtk=args.vtk,
         deformation_scale=args.deformation_scale,
         progress=args.progress,
-        log=lambda m: (sys.stderr.write(m + "\n"), sys.stderr.flush()),
     )
+    res = run(spec, _stderr_log)
     print(format_run(res))
     if not res.ok:
         _err(res.error or "simulation failed")
@@ -350,7 +357,7 @@ def _cmd_run(args) -> int:
 
 def _overrides(args) -> dict:
     """--set NAME=VALUE items (checked for repeats) plus --elements and --formulation."""
-    from .reproduce import parse_value
+    from .runner import parse_value
 
     params = {}
     for k, v in args.set_:
@@ -411,7 +418,7 @@ def _cmd_sweep(args) -> int:
         out=args.out,
         plot=not args.no_plot,
         progress=True if args.progress else None,
-        log=lambda m: (sys.stderr.write(m + "\n"), sys.stderr.flush()),
+        log=_stderr_log,
     )
     print(format_sweep(res))
     if not res.all_ok:

@@ -24,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import itertools
-import math
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -36,6 +35,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import results as R
+from .runner import (
+    is_number,
+    make_solver,
+    out_of_memory_as_error,
+    parse_value,
+    resolve_parameters,
+    time_grid,
+    versions,
+)
+from .runner.settings import announce_replaced, build_model, solver_summary, solver_text
 
 __all__ = ["SweepResult", "parse_values", "variants", "sweep", "MAX_PLOTTED"]
 
@@ -46,15 +55,13 @@ def parse_values(text: str) -> list:
     """Values of one ``--set`` item: ``start:stop:count`` (count equally spaced values,
     both ends included), ``a,b,c`` (a list) or a single value (parsed as by
     ``jflex run``: numbers, true/false, none, pi, strings)."""
-    from .reproduce import parse_value
-
     s = text.strip()
     if ":" in s:
         parts = s.split(":")
         if len(parts) != 3:
             raise ValueError(f"expected start:stop:count, got {text!r}")
         a, b, n = (parse_value(p) for p in parts)
-        if not all(_is_number(x) for x in (a, b)):
+        if not all(is_number(x) for x in (a, b)):
             raise ValueError(f"start and stop of {text!r} must be numbers")
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ValueError(f"count of {text!r} must be an integer >= 1")
@@ -70,12 +77,6 @@ def parse_values(text: str) -> list:
             raise ValueError(f"empty item in the list {text!r}")
         return [parse_value(p) for p in items]
     return [parse_value(s)]
-
-
-def _is_number(x) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(
-        x, (bool, np.bool_)
-    )
 
 
 def variants(grid: Mapping[str, Sequence], zip_: bool = False) -> list[dict]:
@@ -163,7 +164,7 @@ def _stack(models):
 
 
 def _fmt(v) -> str:
-    return f"{v:g}" if _is_number(v) else str(v)
+    return f"{v:g}" if is_number(v) else str(v)
 
 
 def _check_outputs(ex, names: Sequence[str] | None) -> list[str]:
@@ -207,7 +208,7 @@ def sweep(
     parameter -> values (numbers); `fixed` further builder keywords for all variants;
     `zip_` pairs the i-th values instead of the full grid (see :func:`variants`);
     `outputs` output names to keep (default all of the example's); `t1`, `dt`, `solver`,
-    `method`, `rtol`, `atol`, `max_steps` as for :func:`jflex.reproduce.run_example`;
+    `method`, `rtol`, `atol`, `max_steps` as for :class:`jflex.runner.RunSpec`;
     `batch_size` variants per compiled call (default all of a structure group; the last
     batch is padded, so one compilation serves all); `out` folder (None: write nothing);
     `plot` the overlay PNG; `progress` a tqdm bar over batches (default: when stderr is a
@@ -220,14 +221,6 @@ def sweep(
     from jflex.examples import Example, get_example
 
     from ._results import result_message, result_name
-    from .reproduce import (
-        _versions,
-        make_solver,
-        out_of_memory_as_error,
-        reference_spacing,
-        resolve_parameters,
-        save_times,
-    )
 
     log = log or (lambda msg: None)
     t_start = time.perf_counter()
@@ -242,7 +235,7 @@ def sweep(
         if not grid[k]:
             raise ValueError(f"no values for swept parameter {k!r}")
         for v in grid[k]:
-            if not _is_number(v):
+            if not is_number(v):
                 raise ValueError(
                     f"swept parameter {k!r} takes numbers, got {v!r}; fix a non-number with "
                     f"--set {k}=VALUE"
@@ -260,30 +253,19 @@ def sweep(
             raise ValueError(f"{ex.name}: variant {i} ({desc}): {e}") from e
         full_list.append(full)
         over_list.append(over)
-    t1 = float(ex.t1 if t1 is None else t1)
-    if not (math.isfinite(t1) and t1 > 0):
-        raise ValueError(f"t1 must be a positive time in s, got {t1}")
-    if dt is None:
-        dt = reference_spacing(R.load_reference(ex.reference)) or 0.01
-    ts = save_times(t1, float(dt))
+    t1, dt, ts = time_grid(ex, t1, dt, R.load_reference(ex.reference))
     solver_obj = make_solver(solver, method, rtol, atol)
     if batch_size is not None and int(batch_size) < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     stem = stem or f"{ex.name}-sweep"
-    if out is not None:
-        existing = R.check_output_folder(out, (f"{stem}-*", f"{stem}.*"))
-        if existing:
-            log(R.describe_replaced(out, existing))
+    announce_replaced(out, (f"{stem}-*", f"{stem}.*"), log)
 
     # build every variant (concrete values: the builders' checks apply), group by structure
     t = time.perf_counter()
     models = []
     for i, over in enumerate(over_list):
-        try:
-            models.append(ex.build(**over))
-        except (ValueError, TypeError) as e:
-            desc = ", ".join(f"{k} = {_fmt(var_list[i][k])}" for k in names)
-            raise ValueError(f"{ex.name}: variant {i} ({desc}): bad parameter value: {e}") from e
+        desc = ", ".join(f"{k} = {_fmt(var_list[i][k])}" for k in names)
+        models.append(build_model(ex, over, f"{ex.name}: variant {i} ({desc})"))
     groups: dict = {}
     for i, m in enumerate(models):
         groups.setdefault(_structure_key(m), []).append(i)
@@ -315,8 +297,8 @@ def sweep(
     log(
         f"{ex.name}: {n} variant{'s' if n != 1 else ''} in {len(groups)} structure "
         f"group{'s' if len(groups) != 1 else ''}, {len(chunks)} batch"
-        f"{'es' if len(chunks) != 1 else ''}; t = 0..{t1:g} s, {n_ts} samples, {solver} "
-        f"({type(solver_obj).__name__} {solver_obj.method}, rtol {float(solver_obj.rtol):g})"
+        f"{'es' if len(chunks) != 1 else ''}; t = 0..{t1:g} s, {n_ts} samples, "
+        f"{solver_text(solver, solver_obj)}"
     )
     if progress is None:
         progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
@@ -402,14 +384,7 @@ def sweep(
         "t1": t1,
         "dt": float(dt),
         "n_save": int(n_ts),
-        "solver": {
-            "kind": solver,
-            "class": type(solver_obj).__name__,
-            "method": solver_obj.method,
-            "rtol": float(solver_obj.rtol),
-            "atol": float(solver_obj.atol),
-            "max_steps": max_steps,
-        },
+        "solver": solver_summary(solver, solver_obj, max_steps=max_steps),
         "n_variants": n,
         "n_ok": int(ok.sum()),
         "n_failed": int((~ok).sum()),
@@ -417,7 +392,7 @@ def sweep(
         "batches": batches,
         "variants": records,
         "timings": timings,
-        "versions": _versions(),
+        "versions": versions(),
         "files": files,
     }
     if out is not None:

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from helpers import CountCompiles
 
-from jflex import cli, geometry
+from jflex import cli, geometry, runner
 from jflex import reproduce as rp
 from jflex import results as R
 from jflex.examples import get_example
@@ -162,34 +162,34 @@ def test_bad_value_names_the_field(capsys, tmp_path):
 
 
 def test_parse_value():
-    assert rp.parse_value("3") == 3 and isinstance(rp.parse_value("3"), int)
-    assert rp.parse_value("1e-3") == 1e-3
-    assert rp.parse_value("True") is True and rp.parse_value("no") is False
-    assert rp.parse_value("none") is None
-    assert rp.parse_value("linear") == "linear"
-    assert rp.parse_value("pi") == pytest.approx(math.pi)
+    assert runner.parse_value("3") == 3 and isinstance(runner.parse_value("3"), int)
+    assert runner.parse_value("1e-3") == 1e-3
+    assert runner.parse_value("True") is True and runner.parse_value("no") is False
+    assert runner.parse_value("none") is None
+    assert runner.parse_value("linear") == "linear"
+    assert runner.parse_value("pi") == pytest.approx(math.pi)
 
 
 def test_reference_applies_only_for_default_physics():
     ex = get_example("spin-up")
-    assert rp.reference_applies(ex, {})
-    assert rp.reference_applies(ex, {"n_elements": 2, "formulation": "linear"})
-    assert rp.reference_applies(ex, {"length": 10.0, "omega_s": 6})  # equal to the defaults
-    assert not rp.reference_applies(ex, {"length": 9.0})
-    assert not rp.reference_applies(ex, {"second_moment_z": 1e-7})
-    _, over = rp.resolve_parameters(ex, {"length": 10, "rotary_inertia": False})
+    assert runner.reference_applies(ex, {})
+    assert runner.reference_applies(ex, {"n_elements": 2, "formulation": "linear"})
+    assert runner.reference_applies(ex, {"length": 10.0, "omega_s": 6})  # equal to the defaults
+    assert not runner.reference_applies(ex, {"length": 9.0})
+    assert not runner.reference_applies(ex, {"second_moment_z": 1e-7})
+    _, over = runner.resolve_parameters(ex, {"length": 10, "rotary_inertia": False})
     assert over == {"length": 10.0, "rotary_inertia": False}
     assert isinstance(over["length"], float)
 
 
 def test_save_times():
-    ts = rp.save_times(0.5, 0.01)
+    ts = runner.save_times(0.5, 0.01)
     assert ts.size == 51 and ts[0] == 0.0 and ts[-1] == 0.5
     assert np.allclose(np.diff(ts), 0.01)
-    ts = rp.save_times(0.25, 0.1)
+    ts = runner.save_times(0.25, 0.1)
     assert np.allclose(ts, [0.0, 0.1, 0.2, 0.25])
     with pytest.raises(ValueError):
-        rp.save_times(1.0, 0.0)
+        runner.save_times(1.0, 0.0)
 
 
 def test_csv_roundtrip_and_compare(tmp_path):
@@ -371,7 +371,7 @@ def test_sweep_equals_single_runs(sweep_dir, run_dir):
         batch = {k: z[f"out_{k}"] for k in ("tip_transverse", "tip_axial")}
         t_end = z["t_end"]
     for i, (w, ts) in enumerate(zip(OMEGAS, T_SS)):
-        res = rp.run_example(
+        res = runner.run_example(
             "spin-up", {"n_elements": 1, "omega_s": w, "T_s": ts}, t1=0.5, out=None
         )
         assert res.ok == (i < 2)
@@ -520,7 +520,7 @@ def test_running_out_of_memory_is_a_clear_error():
 
     from jflex import SimulationError
     from jflex.examples import spin_up_beam
-    from jflex.reproduce import out_of_memory_as_error
+    from jflex.runner import out_of_memory_as_error
 
     model = spin_up_beam(n_elements=3)
     with pytest.raises(SimulationError) as info:

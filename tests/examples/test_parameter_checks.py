@@ -17,7 +17,7 @@ from helpers import CountCompiles
 from hypothesis import HealthCheck, given, settings
 
 from jflex.examples import EXAMPLES
-from jflex.reproduce import resolve_parameters
+from jflex.runner import resolve_parameters
 
 CASES = [
     (ex.name, p.name, p.domain)
