@@ -1,0 +1,129 @@
+"""jflex.runner without simulating: the short reason of every failure code as
+`Solution.failure_message` writes it, the element counts of the logs and legends, and a
+spec checked before anything compiles."""
+
+from __future__ import annotations
+
+import types
+
+import numpy as np
+import pytest
+
+from jflex import runner
+from jflex._results import RESULTS, result_code
+from jflex.examples import get_example, spin_up_beam
+from jflex.runner.failures import SHORT_REASONS
+from jflex.solution import Solution
+
+FAILURES = [name for name in RESULTS._name_to_item if name != "successful"]
+
+
+def _failure_message(name: str, formulation: str = "nonlinear") -> str:
+    """What `Solution.failure_message` writes for a run of a 1-element spin-up beam that
+    stopped at 0.25 s with `name` (its method on a stand-in for the solution)."""
+    model = spin_up_beam(n_elements=1, formulation=formulation)
+    q = np.zeros(model.n_coords)
+    sol = types.SimpleNamespace(
+        result=result_code(name), t_end=0.25, model=model, limits=(0.1, 0.05), q_end=q
+    )
+    return Solution.failure_message(sol)
+
+
+def test_every_failure_code_has_a_short_reason():
+    assert set(SHORT_REASONS) == set(FAILURES)
+
+
+@pytest.mark.parametrize("name", FAILURES)
+def test_short_reason_of_each_failure_message(name):
+    msg = _failure_message(name)
+    assert msg.startswith("simulation failed at t = 0.25 s: ")
+    reason = runner.short_reason(name, msg)
+    assert reason.startswith(SHORT_REASONS[name])
+    if name == "deformation_limit":
+        assert reason == f"{SHORT_REASONS[name]}: deflection / length 0 (limit 0.1) in 'beam'"
+    elif name == "stiffening_limit":
+        assert reason == f"{SHORT_REASONS[name]}: stiffening ratio 0 (limit 0.05) in 'beam'"
+    else:  # no monitor detail in the message
+        assert reason == SHORT_REASONS[name]
+
+
+def test_short_reason_reads_the_beam_detail_before_a_hint():
+    msg = (
+        "simulation failed at t = 4.012 s: A beam's elastic deflection left the range. "
+        "Beam 'arm_2': deflection / length 0.102 > 0.1. The linear formulation lacks "
+        "geometric stiffening: try 'nonlinear'."
+    )
+    assert runner.short_reason("deformation_limit", msg) == (
+        "deflection beyond the FFR small-deformation range: deflection / length 0.102 "
+        "(limit 0.1) in 'arm_2'"
+    )
+    assert "try 'nonlinear'" in _failure_message("deformation_limit", "linear")
+    assert runner.short_reason("newton_failed", None) == SHORT_REASONS["newton_failed"]
+    assert runner.short_reason("something_new", "") == "something_new"
+
+
+def test_element_text_names_the_example_counts():
+    assert runner.element_text({"n_elements": 5}) == "5 elements"
+    assert runner.element_text({"n_elements": 1}) == "1 element"
+    assert runner.element_text({"n_elements": 5}, "el.") == "5 el."
+    full, _ = runner.resolve_parameters(get_example("slider-crank"), {"rod_elements": 2})
+    assert runner.element_text(full) == "crank 1 + rod 2 elements"
+    assert runner.element_text(full, "el.") == "crank 1 + rod 2 el."
+    assert runner.element_text({"formulation": "linear"}) == "no elements"
+
+
+def test_format_run_names_the_element_counts():
+    full, over = runner.resolve_parameters(get_example("slider-crank"), {})
+    res = runner.RunResult(
+        example="slider-crank",
+        stem="slider-crank",
+        params=full,
+        overrides=over,
+        t1=0.05,
+        ok=True,
+        error=None,
+        result_code=0,
+        result_name="successful",
+        t_end=0.05,
+        columns={},
+        units={},
+        reference=None,
+        reference_note="no reference for these parameters",
+        comparison=None,
+        stats={},
+        timings={},
+        files={},
+        summary={},
+    )
+    first = runner.format_run(res).splitlines()[0]
+    assert first == "slider-crank: nonlinear, crank 1 + rod 2 elements, t = 0..0.05 s"
+    assert "None" not in first
+
+
+def test_plan_checks_the_spec_before_compiling(tmp_path):
+    p = runner.stages.plan(runner.RunSpec("spin-up", {"n_elements": 1}, t1=0.25, dt=0.05, out=None))
+    assert p.stem == "spin-up" and p.overrides == {"n_elements": 1} and p.applies
+    np.testing.assert_array_equal(p.ts, [0.0, 0.05, 0.1, 0.15, 0.2, 0.25])
+    assert p.solver == "implicit" and p.animation is None
+    for spec, match in [
+        (runner.RunSpec("spin-up", {"n_elemnts": 1}), "n_elements"),
+        (runner.RunSpec("spin-up", t1=-1.0), "t1 must be a positive time"),
+        (runner.RunSpec("spin-up", solver="magic"), "unknown solver"),
+        (runner.RunSpec("spin-up", animate="avi"), "gif or mp4"),
+        (runner.RunSpec("spin-up", deformation_scale=-1.0), "deformation scale"),
+        (runner.RunSpec("spin-up", out=tmp_path / "file.txt"), "existing file"),
+    ]:
+        if spec.out is not None and str(spec.out).endswith(".txt"):
+            (tmp_path / "file.txt").write_text("x")
+        with pytest.raises(ValueError, match=match):
+            runner.stages.plan(spec)
+
+
+def test_a_sweep_and_a_run_describe_the_solver_alike():
+    solver = runner.make_solver("implicit", rtol=1e-5)
+    assert runner.settings.solver_text("implicit", solver) == (
+        f"implicit ({type(solver).__name__} {solver.method}, rtol 1e-05)"
+    )
+    s = runner.settings.solver_summary("implicit", solver, max_steps=10)
+    assert s["rtol"] == 1e-5 and s["atol"] == pytest.approx(1e-7) and s["max_steps"] == 10
+    assert list(runner.settings.solver_table()) == ["implicit", "explicit", "generalized-alpha"]
