@@ -181,7 +181,7 @@ def make_solver(
     `method`, `rtol` and `atol` (default rtol * 1e-2 when only rtol is given); ValueError
     for bad choices. Generalized-alpha runs fixed 1 ms steps (rho_inf 0.8) unless a
     tolerance is given, which makes it adaptive."""
-    from jflex.solvers.ode import SOLVERS
+    from jflex.solvers import SOLVERS
 
     if solver not in SOLVERS:
         raise ValueError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")

@@ -17,12 +17,13 @@ the implicit-function theorem at the root gives the derivative, so ``jax.grad`` 
 Jacobian; reverse mode refines Newton's own matrix with a few residual vjps). (optimistix's
 Newton was tried first: its Hairer-style divergence test rejected converging iterations
 after the slider-crank's torque cut-off.) The time loop
-is ``equinox.internal.while_loop`` (checkpointed: reverse-mode differentiable). Each of
+is ``equinox.internal.while_loop``: checkpointed in mode "reverse" (``jax.grad``), a
+plain ``lax.while_loop`` in mode "forward" (``jax.jacfwd``). Each of
 its iterations finishes the step whose root the previous iteration solved and then solves
 the next one, so the reverse pass, which re-runs an iteration from its checkpoint, takes
 the root from the loop state instead of repeating Newton; a fixed-step run whose step is
 known before the run sizes the loop to its steps (`fixed_step_iterations`), so that every
-step is checkpointed (jax.grad of the 2000-step spin-up loss 1.6 -> 1.0 s).
+step is checkpointed and the reverse pass recomputes none.
 
 The method is second-order accurate; the spectral radius at infinite frequency `rho_inf`
 in [0, 1] sets its numerical damping of high-frequency modes (1: none, energy-conserving for
@@ -32,6 +33,7 @@ linear systems; 0.8: the usual choice for stiff flexible models).
 from __future__ import annotations
 
 import math
+import sys
 
 import equinox as eqx
 import equinox.internal as eqxi
@@ -41,12 +43,14 @@ import numpy as np
 
 from .._results import RESULTS
 from ..mbs import assemble, constraints
+from ..mbs.monitors import monitor_code
 from ._checks import _values, check_bool, check_choice, check_int, check_real
+from .integrator import AbstractIntegrator, Integration, check_mode
 
 # memory for the reverse-mode checkpoints of one run: at N = 18 unknowns (3 beam elements)
 # a state is ~4 kB, so every step of a few-thousand-step run is kept and the backward pass
-# recomputes none (jax.grad of a 2000-step run: 4.4 -> 3.9 s); at N = 300 (50 elements,
-# ~0.75 MB a state) equinox's ~sqrt(2 max_steps) rule (446 for 100 000 steps) is larger.
+# recomputes none; at N = 300 (50 elements, ~0.75 MB a state) equinox's ~sqrt(2 max_steps)
+# rule (446 for 100 000 steps) is larger.
 _CHECKPOINT_BYTES = 16 * 2**20
 
 
@@ -57,7 +61,7 @@ def _array(x):
         return x  # not a number: __check_init__ names the field
 
 
-class GeneralizedAlpha(eqx.Module):
+class GeneralizedAlpha(AbstractIntegrator):
     """Generalized-alpha integrator (index-3 DAE, or ODE for open trees).
 
     **Arguments:**
@@ -72,10 +76,8 @@ class GeneralizedAlpha(eqx.Module):
     - `newton_max_age`: Newton's iteration matrix is rebuilt after at most this many steps
       (as CVODE rebuilds its Jacobian after 50), besides whenever it contracts slowly.
       Reverse mode refines that matrix at every step, and a fresher one needs fewer
-      refinements: on the 2000-step spin-up, 100 (the default) against no limit costs the
-      forward run 8 % (N + 1 residuals per rebuild) and saves jax.grad 16 %.
-    - `loop`: "checkpointed" (reverse-mode differentiable, default) or "lax"
-      (forward-mode differentiable, e.g. `jax.jacfwd`).
+      refinements: a limit trades N + 1 residuals per rebuild in the forward run for
+      fewer refinements in jax.grad.
     - `extrapolate`: start Newton from (q_ddot, lambda) extrapolated linearly from the last
       two steps (True) or from the last step's.
     - `derivative_solve`: how reverse mode solves with the transposed Jacobian at each
@@ -85,6 +87,9 @@ class GeneralizedAlpha(eqx.Module):
     - `checkpoints`: reverse mode: how many step states the checkpointed loop keeps (more
       recompute fewer steps and take more memory). None: enough for every step within
       `_CHECKPOINT_BYTES` (16 MB) of states, and at least equinox's ~sqrt(2 max_steps).
+
+    The derivative mode is :func:`jflex.simulate`'s `mode`: "reverse" (the checkpointed
+    loop, for ``jax.grad``) or "forward" (a plain loop, for ``jax.jacfwd``).
 
     Every step ends exactly on the save times and on the driver jumps. The float settings
     are traced values: changing `rho_inf` does not recompile, nor does changing `dt` or the
@@ -103,7 +108,6 @@ class GeneralizedAlpha(eqx.Module):
     newton_atol: float = eqx.field(default=1e-8, converter=_array)
     newton_max_steps: int = eqx.field(static=True, default=25)
     newton_max_age: int = eqx.field(static=True, default=100)
-    loop: str = eqx.field(static=True, default="checkpointed")
     derivative_solve: str = eqx.field(static=True, default="refined")
     checkpoints: int | None = eqx.field(static=True, default=None)
     extrapolate: bool = eqx.field(static=True, default=True)
@@ -123,7 +127,6 @@ class GeneralizedAlpha(eqx.Module):
         check_real(self, "newton_atol")
         check_int(self, "newton_max_steps")
         check_int(self, "newton_max_age")
-        check_choice(self, "loop", ("checkpointed", "lax"))
         check_choice(self, "derivative_solve", ("refined", "exact"))
         check_int(self, "checkpoints", none=True)
         check_bool(self, "extrapolate")
@@ -158,13 +161,71 @@ class GeneralizedAlpha(eqx.Module):
         beta = 0.25 * (gamma + 0.5) ** 2
         return am, af, gamma, beta
 
+    def step_budget(self, t0, t1, ts, jumps, open_tree, max_steps) -> int:
+        """The whole run's loop size: `max_steps`, or, with fixed steps known before the
+        run, its own step count (+ 2 for round-off in the replay) rounded up to one of 8
+        sizes per octave (at most 1/8 more) when that is smaller: nearby step sizes and
+        end times share a compilation."""
+        known = fixed_step_iterations(self, t0, t1, ts, jumps, open_tree)
+        if known is None:
+            return max_steps
+        q = 1 << max(0, (known + 2).bit_length() - 4)
+        return min(max_steps, -(-(known + 2) // q) * q)
 
-def memory_bytes(method: GeneralizedAlpha, n: int, m: int, max_steps: int) -> int:
+    def memory(self, n, m, max_steps, mode="reverse"):
+        """The reverse-mode checkpoints of the loop (`memory_bytes`); none in forward mode."""
+        ckpt = memory_bytes(self, n, m, max_steps, mode)
+        return [(ckpt, "generalized-alpha reverse-mode checkpoints", ", or fewer `checkpoints`")]
+
+    def integrate(
+        self,
+        model,
+        y0,
+        ts,
+        bounds,
+        *,
+        max_steps,
+        limits,
+        mode="reverse",
+        dt0=None,
+        adjoint=None,
+        progress=False,
+    ) -> Integration:
+        """See :meth:`AbstractIntegrator.integrate`. `dt0` and `adjoint` are not options of
+        generalized-alpha (its first step is `dt`; `mode` picks its derivative) and raise;
+        `progress` prints the simulated time reached to stderr (at most ~100 lines)."""
+        check_mode("GeneralizedAlpha", mode)
+        if dt0 is not None:
+            raise ValueError(
+                f"GeneralizedAlpha: dt0 is not an option of generalized-alpha (its first "
+                f"step is GeneralizedAlpha(dt=...)), got dt0={dt0!r}"
+            )
+        if adjoint is not None:
+            raise ValueError(
+                "GeneralizedAlpha: a diffrax adjoint is not an option of generalized-alpha "
+                f"(mode='reverse' or 'forward' picks its derivative), got {adjoint!r}"
+            )
+        out = _integrate_jit(
+            model,
+            jnp.asarray(y0),
+            jnp.asarray(ts),
+            jnp.asarray(bounds),
+            self,
+            max_steps,
+            limits[0],
+            limits[1],
+            mode,
+            bool(progress),
+        )
+        return Integration(*out)
+
+
+def memory_bytes(method: GeneralizedAlpha, n: int, m: int, max_steps: int, mode="reverse") -> int:
     """Bytes of the reverse-mode checkpoints of `integrate`'s loop for n coordinates, m
-    constraints and a loop of `max_steps` steps (none for the "lax" loop): the checkpoints
+    constraints and a loop of `max_steps` steps (none in mode "forward"): the checkpoints
     of `checkpoints_for` times the loop state (without the saved trajectory), whose
     largest part is Newton's N x N iteration matrix (N = n + m)."""
-    if method.loop == "lax":
+    if mode == "forward":
         return 0
     N = n + m
     state = 8 * (N * N + 4 * N + 4 * n + m + 32)  # Jinv, x, x_rate, (q, qd, qdd, a), lam
@@ -321,11 +382,11 @@ def _newton(x0, J0inv, p, method, active=True):
 # The root's derivative is that of the implicit-function theorem with the exact Jacobian J
 # at the root, dx = -J^-1 dF/dp dp, never that of the Newton iterations (Newton runs on
 # values without gradients). `_implicit(x, Jinv, p, method)` returns the root x that Newton
-# found and carries that derivative: forward mode (the "lax" loop) as a custom JVP, reverse
+# found and carries that derivative: forward mode (the plain loop) as a custom JVP, reverse
 # mode (the checkpointed loop) as a custom VJP, p_bar = -(dF/dp)^T J^-T x_bar. The
-# transposed solve refines Newton's iteration matrix Jinv instead of building the exact
-# Jacobian (N jvps: 0.6-0.8 ms a step at N = 18, against ~50 us per refinement), 1e-10
-# relative: jax.grad of the 2000-step spin-up loss 2.9 -> 1.8 s, same gradient to 1e-14.
+# transposed solve refines Newton's iteration matrix Jinv (a few matrix-vector products
+# and residual vjps a step) instead of building the exact Jacobian (N jvps a step), to
+# 1e-10 relative: the same gradient to round-off for less work.
 # Because the root enters as a value, the backward pass never repeats Newton (see
 # `integrate`: each step's root is solved one loop iteration ahead).
 
@@ -373,12 +434,12 @@ def _implicit_vjp_bwd(res, x_bar, perturbed, p_method, x, Jinv):
     return jax.tree.map(lambda g: jnp.where(some, -g, 0.0), vjp(w)[1])
 
 
-def _implicit(x, Jinv, p, method):
+def _implicit(x, Jinv, p, method, mode):
     """The root `x` of ``_residual(., p, method) = 0`` (found by `_newton`, whose matrix at
-    the root is `Jinv`), differentiable in p by the implicit-function theorem in the mode
-    that `method.loop` allows; no derivative flows into x or Jinv."""
+    the root is `Jinv`), differentiable in p by the implicit-function theorem in `mode`
+    ("forward" or "reverse"); no derivative flows into x or Jinv."""
     x, Jinv = jax.lax.stop_gradient((x, Jinv))
-    if method.loop == "lax":
+    if mode == "forward":
         return _implicit_jvp(x, Jinv, p, method)
     return _implicit_vjp((p, method), x, Jinv)
 
@@ -427,12 +488,51 @@ def _refined_solve(apply_A, P, b, exact_A, method: GeneralizedAlpha):
     return jax.lax.while_loop(lambda c: c[1], fallback, (w, ~good))[0]
 
 
-def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monitors):
-    """Integrate from bounds[0] to bounds[-1], restarting at the interior `bounds`
-    (driver jumps) with the generalized momentum conserved. `monitors(q) -> code` returns
-    a RESULTS code (successful when the state is acceptable).
+@eqx.filter_jit
+def _integrate_jit(model, y0, ts, bounds, method, max_steps, limit, stiff_limit, mode, progress):
+    return integrate(
+        model,
+        y0,
+        ts,
+        bounds,
+        method,
+        max_steps,
+        lambda q, y: monitor_code(model, y, limit, stiff_limit),
+        mode=mode,
+        progress=progress,
+    )
 
-    Returns (ys (T, 2n) with inf where not reached, y_end, result, t_end, stats, lam_end).
+
+def _report(t, t0, t1):
+    """Print the simulated time reached (the host side of `progress`)."""
+    t, t0, t1 = (float(np.max(np.asarray(v))) for v in (t, t0, t1))
+    pct = 100.0 * (t - t0) / (t1 - t0)
+    print(f"generalized-alpha: t = {t:.4g} s of {t1:.4g} s ({pct:.0f} %)", file=sys.stderr)
+
+
+_PROGRESS_REPORTS = 100  # at most this many progress lines a run (and one at the end)
+
+
+def integrate(
+    model,
+    y0,
+    ts,
+    bounds,
+    method: GeneralizedAlpha,
+    max_steps,
+    monitors,
+    *,
+    mode="reverse",
+    progress=False,
+):
+    """Integrate from bounds[0] to bounds[-1], restarting at the interior `bounds`
+    (driver jumps) with the generalized momentum conserved. `monitors(q, y) -> code`
+    returns a RESULTS code (successful when the state y = (q, qd) is acceptable). `mode`:
+    "reverse" (checkpointed loop) or "forward" (plain loop); `progress`: print the
+    simulated time each time another 1/100 of the run is done (a host callback, compiled
+    in only then; the reverse pass of ``jax.grad``, which replays the steps, prints too).
+
+    Returns (ys (T, 2n) with inf where not reached, y_end (2n,), result, t_end, stats).
     """
     model = model.with_constants()
     n = model.n_coords
@@ -533,7 +633,7 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         """c after the pending step (accepted or rejected), and the matrix to reuse."""
         t, h, pd = c["t"], c["h"], c["pending"]
         valid, init, h_eff, t1, ok = pd["valid"], pd["init"], pd["h"], pd["t1"], pd["ok"]
-        x = _implicit(pd["x"], pd["Jinv"], (model, c["state"], h_eff, t1), method)
+        x = _implicit(pd["x"], pd["Jinv"], (model, c["state"], h_eff, t1), method, mode)
         q, qd, a = _kinematics(method, x[:n], c["state"], h_eff)
         qdd, lam = x[:n], x[n:]
         a = jnp.where(init, qdd, a)
@@ -619,8 +719,22 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         )
         return new, jnp.where(reuse, pd["Jinv"], jnp.nan)
 
+    span = t_final - t0
+
+    def report(t_old, t_new):
+        # one line each time the run passes another 1/_PROGRESS_REPORTS of its span
+        k = lambda t: jnp.floor(_PROGRESS_REPORTS * (t - t0) / span)
+        jax.lax.cond(
+            k(t_new) > k(t_old),
+            lambda: jax.debug.callback(_report, t_new, t0, t_final),
+            lambda: None,
+        )
+
     def body(c):
+        t_old = c["t"]
         c, Jinv = finish(c)
+        if progress:
+            report(t_old, c["t"])
         return dict(c, pending=start(c, Jinv))
 
     steps = max_steps + 1  # the first iteration only starts
@@ -630,9 +744,9 @@ def integrate(model, y0, ts, bounds, method: GeneralizedAlpha, max_steps, monito
         carry0,
         max_steps=steps,
         buffers=lambda c: c["ys"],
-        kind=method.loop,
+        kind="lax" if mode == "forward" else "checkpointed",
         checkpoints=None
-        if method.loop == "lax"
+        if mode == "forward"
         else method.checkpoints_for(steps, {k: v for k, v in carry0.items() if k != "ys"}),
     )
     # repeated save times (ts is sorted) take the state saved at the first of them

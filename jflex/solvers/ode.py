@@ -1,4 +1,4 @@
-"""ODE integrators for open-loop models, as pluggable objects on top of diffrax.
+"""ODE integrators, as pluggable objects on top of diffrax (the route: `diffrax_route`).
 
 Flexible beams are stiff (axial modes reach 10^3 rad/s): :class:`Implicit` (Kvaerno5 with
 a PID step-size controller) is the default for models with beams; :class:`Explicit`
@@ -13,8 +13,17 @@ import abc
 
 import diffrax
 import equinox as eqx
+import jax.numpy as jnp
 
-from ._checks import check_real
+from . import diffrax_route
+from ._checks import check_int, check_real
+from .integrator import AbstractIntegrator, Integration, check_mode
+
+# the implicit route's Newton Jacobian is a jacfwd of the vector field over its 2n states,
+# whose working set grows with the cube of the state count: measured peak 2.7 GB at 480
+# states, 13.5 GB at 960, one 24.8 TB buffer at 12 000 (the spin-up beam with 40, 80 and
+# 1000 elements; jax 0.10.2, CPU)
+IMPLICIT_JACOBIAN_BYTES_PER_STATE_CUBED = 14.4
 
 _IMPLICIT = {
     "kvaerno5": diffrax.Kvaerno5,
@@ -46,12 +55,18 @@ def _check_tolerances(solver):
             f"{type(solver).__name__}: baumgarte must be a jflex.solvers.Baumgarte, got "
             f"{solver.baumgarte!r}"
         )
+    check_int(solver, "checkpoints", none=True)
 
 
-class AbstractODESolver(eqx.Module):
+class AbstractODESolver(AbstractIntegrator):
     """An adaptive diffrax method with its step-size controller. Closed loops are
     integrated in the index-1 form ``[M C_q^T; C_q 0][q''; lambda] = [Q; gamma]`` with the
-    solver's :class:`Baumgarte` stabilisation."""
+    solver's :class:`Baumgarte` stabilisation.
+
+    Derivatives: mode "reverse" differentiates the solver's steps themselves
+    (:class:`diffrax.RecursiveCheckpointAdjoint` with `checkpoints` stored states, default
+    ``O(sqrt(2 max_steps))``: the gradient of exactly the numbers the forward run computed);
+    "forward" carries the tangents along the run (:class:`diffrax.ForwardMode`)."""
 
     rtol: eqx.AbstractVar[float]
     atol: eqx.AbstractVar[float]
@@ -63,13 +78,62 @@ class AbstractODESolver(eqx.Module):
     def controller(self) -> diffrax.AbstractStepSizeController:
         return diffrax.PIDController(rtol=self.rtol, atol=self.atol, pcoeff=0.3, icoeff=0.4)
 
+    def step_budget(self, t0, t1, ts, jumps, open_tree, max_steps) -> int:
+        """`max_steps`, the budget of each driver segment."""
+        return max_steps
+
+    def integrate(
+        self,
+        model,
+        y0,
+        ts,
+        bounds,
+        *,
+        max_steps,
+        limits,
+        mode="reverse",
+        dt0=None,
+        adjoint=None,
+        progress=False,
+    ) -> Integration:
+        """See :meth:`AbstractIntegrator.integrate`; `adjoint` (a diffrax adjoint) overrides
+        the reverse mode's; `progress`: diffrax's tqdm bar."""
+        check_mode(type(self).__name__, mode)
+        if adjoint is not None and mode != "reverse":
+            raise ValueError(
+                f"{type(self).__name__}: give either mode={mode!r} or a diffrax adjoint, "
+                f"not both (got {adjoint!r})"
+            )
+        if adjoint is None:
+            adjoint = (
+                diffrax.RecursiveCheckpointAdjoint(checkpoints=self.checkpoints)
+                if mode == "reverse"
+                else diffrax.ForwardMode()
+            )
+        out = diffrax_route._integrate(
+            model,
+            jnp.asarray(y0),
+            jnp.asarray(ts),
+            jnp.asarray(bounds),
+            self,
+            max_steps,
+            limits[0],
+            limits[1],
+            bool(progress),
+            dt0,
+            adjoint,
+            self.baumgarte,
+        )
+        return Integration(*out)
+
 
 class Implicit(AbstractODESolver):
     """Implicit (ESDIRK) integration, the default for flexible models.
 
     **Arguments:** `method`: "kvaerno5" (default), "kvaerno4", "kvaerno3",
     "implicit_euler"; `rtol`, `atol`: step tolerances; `kappa`: Newton's stopping constant;
-    `baumgarte`: constraint stabilisation of closed loops.
+    `baumgarte`: constraint stabilisation of closed loops; `checkpoints`: reverse mode's
+    stored states (:class:`AbstractODESolver`).
     """
 
     method: str = eqx.field(static=True, default="kvaerno5")
@@ -77,6 +141,7 @@ class Implicit(AbstractODESolver):
     atol: float = eqx.field(static=True, default=1e-8)
     kappa: float = eqx.field(static=True, default=0.5)
     baumgarte: Baumgarte = eqx.field(default_factory=Baumgarte)
+    checkpoints: int | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
         if self.method not in _IMPLICIT:
@@ -90,14 +155,30 @@ class Implicit(AbstractODESolver):
         root = diffrax.VeryChord(rtol=self.rtol, atol=self.atol, kappa=self.kappa)
         return _IMPLICIT[self.method](root_finder=root)
 
+    def memory(self, n, m, max_steps, mode="reverse"):
+        """Newton's Jacobian over the 2n states (cubic in the state count)."""
+        jac = IMPLICIT_JACOBIAN_BYTES_PER_STATE_CUBED * (2 * n) ** 3
+        return [
+            (
+                jac,
+                f"the implicit solver's Newton Jacobian over {2 * n} states",
+                ", or solvers.GeneralizedAlpha (its memory grows linearly with the elements)",
+            )
+        ]
+
 
 class Explicit(AbstractODESolver):
-    """Explicit Runge-Kutta integration: "tsit5" (default), "dopri5", "dopri8"."""
+    """Explicit Runge-Kutta integration.
+
+    **Arguments:** `method`: "tsit5" (default), "dopri5", "dopri8"; `rtol`, `atol`, `baumgarte`,
+    `checkpoints`: as :class:`Implicit`.
+    """
 
     method: str = eqx.field(static=True, default="tsit5")
     rtol: float = eqx.field(static=True, default=1e-6)
     atol: float = eqx.field(static=True, default=1e-8)
     baumgarte: Baumgarte = eqx.field(default_factory=Baumgarte)
+    checkpoints: int | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
         if self.method not in _EXPLICIT:
@@ -109,7 +190,6 @@ class Explicit(AbstractODESolver):
     def diffrax_solver(self):
         return _EXPLICIT[self.method]()
 
-
-from .generalized_alpha import GeneralizedAlpha  # noqa: E402
-
-SOLVERS = {"implicit": Implicit, "explicit": Explicit, "generalized-alpha": GeneralizedAlpha}
+    def memory(self, n, m, max_steps, mode="reverse"):
+        """None beside the saved trajectory."""
+        return []

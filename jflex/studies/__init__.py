@@ -1,7 +1,7 @@
 """Differentiable and batched studies on top of :func:`jflex.simulate`.
 
 - :mod:`~jflex.studies.gradients`: a model from a parameter pytree, simulated and reduced
-  to outputs as one jitted, differentiable function (:func:`trajectory`); the adjoints.
+  to outputs as one jitted, differentiable function (:func:`trajectory`); the derivative modes.
 - :mod:`~jflex.studies.batch`: ``vmap`` and device-sharded batches (:func:`sharded_map`).
 - :mod:`~jflex.studies.identify`: least-squares identification (:func:`fit`).
 - :mod:`~jflex.studies.design`: smooth peaks, mass budgets, :func:`minimize`.
@@ -15,7 +15,6 @@ from .design import budget_areas as budget_areas
 from .design import minimize as minimize
 from .design import smooth_peak as smooth_peak
 from .design import stepped_spin_up_beam as stepped_spin_up_beam
-from .gradients import adjoint_for as adjoint_for
 from .gradients import parametrize as parametrize
 from .gradients import trajectory as trajectory
 from .identify import fit as fit

@@ -1,36 +1,36 @@
 """Differentiable trajectories: a model built from a parameter pytree, simulated, reduced
 to the outputs a study needs, as one jitted function of the parameters.
 
-Adjoints (how diffrax differentiates the integration):
+Derivatives: one `mode` (:func:`jflex.simulate`'s), carried out by each integrator:
 
 - ``mode="reverse"`` (default; for :func:`jax.grad`, :func:`jax.jacrev`, least squares
-  with many residuals): :class:`diffrax.RecursiveCheckpointAdjoint`, which differentiates
-  the solver's steps themselves ("discretise then optimise": the gradient of exactly the
-  numbers the forward run computed, to round-off). It stores `checkpoints` copies of the
-  solver state (default ``O(sqrt(2 max_steps))``, about 450 for the default 100 000 steps:
-  ``checkpoints x (a few x 2n)`` floats, kilobytes to megabytes for jflex models) and
-  recomputes the steps between them on the backward pass: memory grows like
-  ``sqrt(steps)``, time like a few forward runs. It cannot be forward-differentiated.
+  with many residuals): the solver's own steps are differentiated ("discretise then
+  optimise": the gradient of exactly the numbers the forward run computed, to round-off).
+  diffrax's :class:`diffrax.RecursiveCheckpointAdjoint` and generalized-alpha's
+  checkpointed loop store `checkpoints` copies of the solver state (default
+  ``O(sqrt(2 max_steps))``, about 450 for the default 100 000 steps, or, generalized-alpha,
+  every step within a memory budget) and recompute the steps between them on the backward
+  pass: memory grows like ``sqrt(steps)``, time like a few forward runs. It cannot be
+  forward-differentiated.
 - ``mode="forward"`` (for :func:`jax.jacfwd`, :func:`jax.jvp`; best with few parameters
-  and many outputs): :class:`diffrax.ForwardMode`, which carries the tangents along the
-  forward run (memory: one tangent per parameter, no checkpoints).
+  and many outputs): the tangents are carried along the forward run
+  (:class:`diffrax.ForwardMode`, generalized-alpha's plain loop; memory: one tangent per
+  parameter, no checkpoints).
 
-Both go through the driver segments (``lax.scan`` in :func:`jflex.simulate`), the
-impulsive momentum jumps between them and the failure monitors (events: their boolean
-conditions have no gradient; a run that stops early has the gradient of the shorter run).
-:func:`adjoint_for` is the one place that maps a mode to an adjoint: a solver route that
-is not a diffrax integration needs its own entry there.
+Both go through the driver segments, the impulsive momentum jumps between them and the
+failure monitors (their boolean conditions have no gradient; a run that stops early has
+the gradient of the shorter run).
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import inspect
 import logging
 from collections.abc import Callable
 from typing import Any, Literal
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -41,23 +41,13 @@ from .._results import RESULTS, SimulationError, result_message, result_name
 from ..mbs.model import Model
 from ..simulate import simulate
 from ..solution import Solution
-from ..solvers.ode import AbstractODESolver
+from ..solvers.integrator import AbstractIntegrator, check_mode
+from ..solvers.registry import check_solver, default_solver
 
 _MESSAGES = tuple(
     f"jflex study: the simulation failed: {RESULTS._index_to_message[i]}"
     for i in range(len(RESULTS._index_to_message))
 )
-
-
-def adjoint_for(
-    mode: Literal["reverse", "forward"], checkpoints: int | None = None
-) -> diffrax.AbstractAdjoint:
-    """The diffrax adjoint of a differentiation mode (see the module docstring)."""
-    if mode == "reverse":
-        return diffrax.RecursiveCheckpointAdjoint(checkpoints=checkpoints)
-    if mode == "forward":
-        return diffrax.ForwardMode()
-    raise ValueError(f"mode must be 'reverse' or 'forward', got {mode!r}")
 
 
 def parametrize(builder: Callable[..., Model], **fixed) -> Callable[[dict], Model]:
@@ -105,7 +95,7 @@ def trajectory(
     ts: ArrayLike | None = None,
     n_save: int = 201,
     initial_state: Callable[[Model, Any], tuple] | None = None,
-    solver: AbstractODESolver | None = None,
+    solver: AbstractIntegrator | None = None,
     mode: Literal["reverse", "forward"] = "reverse",
     checkpoints: int | None = None,
     max_steps: int = 100_000,
@@ -126,8 +116,9 @@ def trajectory(
     - `initial_state`: (model, params) -> (q, qd) (e.g. ``lambda m, p:
       jflex.static_equilibrium(m)``, or a state that is itself a parameter); default the
       model's resting initial state.
-    - `mode`, `checkpoints`: the adjoint (module docstring): "reverse" for ``jax.grad``
-      / ``jax.jacrev``, "forward" for ``jax.jacfwd``.
+    - `mode`: the derivative (module docstring): "reverse" for ``jax.grad`` /
+      ``jax.jacrev``, "forward" for ``jax.jacfwd``; `checkpoints`: reverse mode's stored
+      states, set on the solver (None: the solver's own).
     - `throw`: a failed run raises :class:`jflex.SimulationError` saying why and at what
       simulated time; under ``jax.vmap(f)`` (checked on the host for the whole batch) it
       names the members that failed, and under ``jax.grad`` it raises the same way.
@@ -141,24 +132,29 @@ def trajectory(
     Parameter values are traced: new values (and ``jax.vmap`` batches of them) reuse one
     compilation; a new structure (element count, save times) compiles anew.
     """
-    adjoint = adjoint_for(mode, checkpoints)
+    check_mode("trajectory", mode)
+    if solver is not None:
+        check_solver("trajectory", solver)
     ts = None if ts is None else np.asarray(ts, dtype=float)
     sim_kw = dict(
         ts=ts,
         n_save=n_save,
-        solver=solver,
         max_steps=max_steps,
         deformation_limit=deformation_limit,
         stiffening_limit=stiffening_limit,
-        adjoint=adjoint,
+        mode=mode,
         throw=False,
     )
+
+    def solver_for(model):
+        s = default_solver(model) if solver is None else solver
+        return s if checkpoints is None else dataclasses.replace(s, checkpoints=checkpoints)
 
     @eqx.filter_jit
     def run(params):
         model = build(params)
         y0 = None if initial_state is None else initial_state(model, params)
-        sol = simulate(model, t1, y0=y0, **sim_kw)
+        sol = simulate(model, t1, y0=y0, solver=solver_for(model), **sim_kw)
         return output(sol), sol.result, sol.t_end
 
     def f(params):
