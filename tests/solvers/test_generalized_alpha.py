@@ -208,15 +208,15 @@ def test_refined_derivative_solves_agree_with_the_exact_jacobian():
     model = jflex.examples.spin_up_beam(n_elements=2)
     sec = lambda m: m.bodies[1].beam.sections[0]
 
-    def tip(p, **kw):
+    def tip(p, mode="reverse", **kw):
         m = eqx.tree_at(lambda m: (sec(m).E, sec(m).rho), model, (p[0] * 7e10, p[1] * 3000.0))
         m = eqx.tree_at(lambda m: m.joints[0].driver.omega_s, m, p[2] * 6.0)
-        sol = jflex.simulate(m, 1.5, n_save=4, solver=GA(dt=1e-2, **kw))
+        sol = jflex.simulate(m, 1.5, n_save=4, solver=GA(dt=1e-2, **kw), mode=mode)
         return jnp.sum(sol.tip_deflection("beam")[:, 1])
 
     p = jnp.ones(3)
     p2 = jnp.stack([p, jnp.asarray([1.2, 0.9, 1.1])])
-    ref = jax.jit(jax.jacfwd(lambda p: tip(p, loop="lax")))
+    ref = jax.jit(jax.jacfwd(lambda p: tip(p, mode="forward")))
     grad = {
         h: jax.jit(jax.grad(lambda p, h=h: tip(p, derivative_solve=h)))
         for h in ("refined", "exact")

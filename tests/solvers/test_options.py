@@ -61,7 +61,7 @@ def test_good_options_are_accepted():
     Implicit(rtol=1e-3, atol=1e-5, kappa=1.0, baumgarte=Baumgarte(0.0, 0.0))
     Explicit(method="dopri8", rtol=1e-12, atol=1e-14)
     GeneralizedAlpha(rho_inf=0.0, dt=1e-4, dt_max=INF, newton_rtol=0.0, checkpoints=3)
-    GeneralizedAlpha(rho_inf=1.0, adaptive=True, extrapolate=False, loop="lax")
+    GeneralizedAlpha(rho_inf=1.0, adaptive=True, extrapolate=False)
 
 
 def test_traced_values_are_not_checked():

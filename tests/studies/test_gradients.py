@@ -107,8 +107,8 @@ def test_parametrize_names_errors():
         build({"n_elements": 2})
     with pytest.raises(ValueError, match="has no parameter 'bogus'"):
         studies.parametrize(stiff_spin_up_beam, bogus=1)
-    with pytest.raises(ValueError, match="mode must be"):
-        studies.adjoint_for("sideways")
+    with pytest.raises(ValueError, match="trajectory: mode must be 'reverse' or 'forward', got 'sideways'"):
+        studies.trajectory(build, lambda s: s.q, 1.0, mode="sideways")
 
 
 # the flexible slider-crank (closed loop, index-3 generalized-alpha, h = 1 ms) over the

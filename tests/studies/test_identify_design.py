@@ -25,10 +25,10 @@ from jflex.solvers import GeneralizedAlpha
 
 T1 = 0.4
 TS = np.linspace(0.0, T1, 21)
-# fixed steps (200, h = 2 ms: omega_1 h ~ 0.08 for the stiff beam's 6 Hz first mode) in
-# the forward-differentiable loop: the data come from the same solver, so the fit is
-# self-consistent (Tsit5 at rtol 1e-8 before: 163 -> 107 s for the same checks, locally)
-SOLVER = GeneralizedAlpha(dt=2e-3, loop="lax")
+# fixed steps (200, h = 2 ms: omega_1 h ~ 0.08 for the stiff beam's 6 Hz first mode), run
+# with mode="forward" (the plain loop): the data come from the same solver, so the fit is
+# self-consistent (and cheaper than Tsit5 at rtol 1e-8)
+SOLVER = GeneralizedAlpha(dt=2e-3)
 TRUE = {"youngs_modulus": 7e10, "tip_mass": 2.0}
 # standard errors measured: E 2.1 %, tip mass 15 % (0.4 s of the lag pins the tip mass
 # down less): the bounds ask that the data determine both
