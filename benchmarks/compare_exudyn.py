@@ -54,7 +54,6 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-import diffrax  # noqa: E402
 import equinox as eqx  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -105,18 +104,17 @@ def with_params(model, prm):
     return eqx.tree_at(lambda m: m.joints[0].driver.omega_s, model, prm["omega_s"])
 
 
-def make_solver(kind, dt, loop="checkpointed"):
-    """`loop` "lax" for forward-mode derivatives of generalized-alpha."""
+def make_solver(kind, dt):
     if kind == "generalized-alpha":
-        return jflex.solvers.GeneralizedAlpha(dt=dt, loop=loop)
+        return jflex.solvers.GeneralizedAlpha(dt=dt)
     return jflex.solvers.Implicit()  # Kvaerno5, rtol 1e-6
 
 
-def tip_history(model, params, ts, solver, adjoint=None):
-    """Tip transverse deflection [m] at `ts` of the spin-up `model` with `params` (`adjoint`:
-    diffrax's, for the implicit route; generalized-alpha needs none)."""
+def tip_history(model, params, ts, solver, mode="reverse"):
+    """Tip transverse deflection [m] at `ts` of the spin-up `model` with `params` (`mode`:
+    simulate's differentiation mode)."""
     sol = jflex.simulate(
-        with_params(model, params), T1, ts=ts, throw=False, solver=solver, adjoint=adjoint
+        with_params(model, params), T1, ts=ts, throw=False, solver=solver, mode=mode
     )
     return sol.tip_deflection("beam")[:, 1]
 
@@ -483,16 +481,14 @@ def main(argv=None):
     save()
     if "grad" not in a.skip:
         vref = jnp.asarray(v_ref)
-        # reverse mode needs the checkpointed loop (or adjoint), forward mode the plain one
-        fwd_solver = make_solver(a.solver, a.dt, loop="lax")
-        fwd_adjoint = diffrax.ForwardMode() if a.solver == "implicit" else None
-        loss_with = lambda s, adj=None: (
-            lambda prm: jnp.mean((tip_history(model, prm, ts, s, adj) - vref) ** 2)
+        # jax.grad needs mode "reverse" (the default), jax.jacfwd mode "forward"
+        loss_with = lambda s, mode="reverse": (
+            lambda prm: jnp.mean((tip_history(model, prm, ts, s, mode) - vref) ** 2)
         )
         scale = {k: jnp.asarray(v) for k, v in defaults.items()}
         # gradients w.r.t. relative changes, so that the four entries are comparable
-        rel_with = lambda s, adj=None: (
-            lambda z: loss_with(s, adj)({k: scale[k] * (1.0 + z[i]) for i, k in enumerate(scale)})
+        rel_with = lambda s, mode="reverse": (
+            lambda z: loss_with(s, mode)({k: scale[k] * (1.0 + z[i]) for i, k in enumerate(scale)})
         )
         fl = jax.jit(rel_with(solver))
         z = jnp.zeros(4)
@@ -501,7 +497,7 @@ def main(argv=None):
         R["grad"] = dict(loss_wall=lw, loss_cpu=lc)
         for mode, fg in (
             ("grad", jax.jit(jax.grad(rel_with(solver)))),
-            ("jacfwd", jax.jit(jax.jacfwd(rel_with(fwd_solver, fwd_adjoint)))),
+            ("jacfwd", jax.jit(jax.jacfwd(rel_with(solver, "forward")))),
         ):
             g, gfirst, _ = timed(fg, z)
             gw, gc = median_times(fg, z, repeats=a.repeats)

@@ -95,7 +95,6 @@ NAN, INF = float("nan"), float("inf")
 def test_bad_arguments_raise_naming_the_argument(kw, match, monkeypatch):
     """Each raises ValueError from simulate before anything compiles (the integrators are
     replaced by a function that fails the test if it is reached)."""
-    sim = importlib.import_module("jflex.simulate")  # the module, not the function
 
     def reached(*a, **k):
         raise AssertionError("the integrator was reached")

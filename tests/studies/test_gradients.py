@@ -107,7 +107,9 @@ def test_parametrize_names_errors():
         build({"n_elements": 2})
     with pytest.raises(ValueError, match="has no parameter 'bogus'"):
         studies.parametrize(stiff_spin_up_beam, bogus=1)
-    with pytest.raises(ValueError, match="trajectory: mode must be 'reverse' or 'forward', got 'sideways'"):
+    with pytest.raises(
+        ValueError, match="trajectory: mode must be 'reverse' or 'forward', got 'sideways'"
+    ):
         studies.trajectory(build, lambda s: s.q, 1.0, mode="sideways")
 
 
