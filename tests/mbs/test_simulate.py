@@ -95,13 +95,12 @@ NAN, INF = float("nan"), float("inf")
 def test_bad_arguments_raise_naming_the_argument(kw, match, monkeypatch):
     """Each raises ValueError from simulate before anything compiles (the integrators are
     replaced by a function that fails the test if it is reached)."""
-    sim = importlib.import_module("jflex.simulate")  # the module, not the function
 
     def reached(*a, **k):
         raise AssertionError("the integrator was reached")
 
-    monkeypatch.setattr(sim, "_integrate", reached)
-    monkeypatch.setattr(sim, "_integrate_generalized_alpha", reached)
+    monkeypatch.setattr(jflex.solvers.diffrax_route, "_integrate", reached)
+    monkeypatch.setattr(jflex.solvers.generalized_alpha, "_integrate_jit", reached)
     kw = dict(kw)
     t1 = kw.pop("t1", 1.0)
     with pytest.raises(ValueError, match="simulate: " + match):

@@ -19,6 +19,8 @@ BAD = [
     (Implicit, "baumgarte", 3.0),
     (Explicit, "rtol", INF),
     (Explicit, "atol", -1e-8),
+    (Implicit, "checkpoints", 0),
+    (Explicit, "checkpoints", 2.5),
     (Baumgarte, "alpha", -1.0),
     (Baumgarte, "beta", NAN),
     (GeneralizedAlpha, "rho_inf", 1.5),
@@ -36,7 +38,6 @@ BAD = [
     (GeneralizedAlpha, "newton_max_steps", 2.5),
     (GeneralizedAlpha, "newton_max_age", 0),
     (GeneralizedAlpha, "checkpoints", 0),
-    (GeneralizedAlpha, "loop", "while"),
     (GeneralizedAlpha, "derivative_solve", "approx"),
     (GeneralizedAlpha, "adaptive", 1),
     (GeneralizedAlpha, "extrapolate", "yes"),
@@ -61,7 +62,7 @@ def test_good_options_are_accepted():
     Implicit(rtol=1e-3, atol=1e-5, kappa=1.0, baumgarte=Baumgarte(0.0, 0.0))
     Explicit(method="dopri8", rtol=1e-12, atol=1e-14)
     GeneralizedAlpha(rho_inf=0.0, dt=1e-4, dt_max=INF, newton_rtol=0.0, checkpoints=3)
-    GeneralizedAlpha(rho_inf=1.0, adaptive=True, extrapolate=False, loop="lax")
+    GeneralizedAlpha(rho_inf=1.0, adaptive=True, extrapolate=False)
 
 
 def test_traced_values_are_not_checked():
