@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jflex.fem import Beam, BeamSection
+from jflex.fem import Beam, BeamSection, kinematics
 from jflex.fem.quadrature import gauss_legendre
 
 
@@ -55,8 +55,8 @@ def points_loop(beam: Beam, qn) -> jnp.ndarray:
     """Positions u_G of all quadrature mass points, element by element in a Python loop,
     from the *full* nodal array qn (n_nodes, 6) (no reference condition applied).
 
-    Uses only the per-element private functions of the beam (vmapped over the points of one
-    element); element lengths, starts, sections and the foreshortening accumulated over the
+    Uses only the per-element functions of :mod:`jflex.fem.kinematics` (vmapped over the
+    points of one element); element lengths, starts, sections and the foreshortening accumulated over the
     preceding elements are computed here, so this checks the vmapped assembly of `points`
     and `shortening_before`."""
     return _points_loop(beam, jnp.asarray(qn, dtype=float))
@@ -67,20 +67,23 @@ def _points_loop(beam: Beam, qn):
     xg, _ = gauss_legendre(beam.quadrature_order)
     lengths = np.asarray(beam.element_fractions) * beam.length
     starts = np.concatenate([[0.0], np.cumsum(beam.element_fractions)[:-1]]) * beam.length
+    nonlinear, rotary = beam.formulation == "nonlinear", beam.rotary_inertia
     us_before = jnp.zeros(())
     out = []
     for e in range(beam.n_elements):
         d = jnp.concatenate([qn[e], qn[e + 1]])
         le, x0 = lengths[e], starts[e]
-        yz, _ = beam._section_points(beam.sections[beam.section_of_element[e]])
+        yz, _ = kinematics.section_points(beam.sections[beam.section_of_element[e]])
 
         def at(xi, p, d=d, le=le, x0=x0, us=us_before):
-            return beam._point_position(d, le, x0, us, xi, p[0], p[1])
+            return kinematics.point_position(
+                d, le, x0, us, xi, p[0], p[1], nonlinear=nonlinear, rotary_inertia=rotary
+            )
 
         pts = jax.vmap(lambda xi, at=at, yz=yz: jax.vmap(lambda p: at(xi, p))(yz))(xg)
         out.append(pts.reshape(-1, 3))
-        if beam.formulation == "nonlinear":
-            us_before = us_before + beam._partial_shortening(d, le, 1.0)
+        if nonlinear:
+            us_before = us_before + kinematics.partial_shortening(d, le, 1.0)
     return jnp.concatenate(out)
 
 

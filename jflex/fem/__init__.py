@@ -1,6 +1,8 @@
-"""Finite elements: quadrature, sections, the FFR 3D Rayleigh beam and its body terms."""
+"""Finite elements: quadrature, sections, the FFR 3D Rayleigh beam (its point kinematics in
+:mod:`jflex.fem.kinematics`) and its body terms."""
 
 from . import ffr as ffr
+from . import kinematics as kinematics
 from .beam import Beam as Beam
 from .ffr import BodyInertia as BodyInertia
 from .quadrature import gauss_legendre as gauss_legendre

@@ -24,15 +24,13 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .._checks import check_value
 from .._math import rot_123
-from . import ffr, structured
+from . import ffr, kinematics, structured
 from .quadrature import gauss_legendre
 from .reference import kept_dofs
 from .section import BeamSection, check_positive
 from .shape import N_ELEM_DOF, N_NODE_DOF, centerline_derivatives
 
 FORMULATIONS = ("linear", "nonlinear")
-# inner rule for the partial foreshortening integral: integrand degree 4 -> 3 points exact
-_INNER_XI, _INNER_W = gauss_legendre(3)
 
 
 class Beam(eqx.Module):
@@ -184,49 +182,27 @@ class Beam(eqx.Module):
         return jnp.concatenate([qn[:-1], qn[1:]], axis=1)
 
     # ------------------------------------------------------------------ foreshortening
-    def _partial_shortening(self, d, l, xi):
-        """-1/2 int_0^xi (v0'^2 + w0'^2) l ds inside one element (exact: 3-point rule)."""
-
-        def integrand(s):
-            _, S1, _ = centerline_derivatives(s, l)
-            dv, dw = S1[1] @ d, S1[2] @ d
-            return dv**2 + dw**2
-
-        vals = jax.vmap(integrand)(xi * _INNER_XI)
-        return -0.5 * l * xi * jnp.dot(_INNER_W, vals)
-
     def shortening_before(self, q_f: Float[Array, " nf"]) -> Float[Array, " ne"]:
         """Foreshortening accumulated by the elements before each element (paper Fig. 2)."""
         d = self.element_dofs(q_f)
         l = self.element_lengths()
-        per_elem = jax.vmap(lambda de, le: self._partial_shortening(de, le, 1.0))(d, l)
+        per_elem = jax.vmap(lambda de, le: kinematics.partial_shortening(de, le, 1.0))(d, l)
         return jnp.cumsum(per_elem) - per_elem
 
     # ------------------------------------------------------------------ kinematics
-    def _section_points(self, sec: BeamSection):
-        """Section offsets (ns, 2) and area fractions (ns,) of the section rule."""
-        a = jnp.sqrt(2.0 * sec.Iz / sec.A)
-        b = jnp.sqrt(2.0 * sec.Iy / sec.A)
-        z = jnp.zeros_like(a)
-        yz = jnp.stack(
-            [jnp.stack([a, z]), jnp.stack([-a, z]), jnp.stack([z, b]), jnp.stack([z, -b])]
-        )
-        return yz, jnp.full(4, 0.25)
-
     def _point_position(self, d, l, x0, us0, xi, y, z):
-        """u_G of the material point (xi in the element, section offset y, z)."""
-        S0, S1, _ = centerline_derivatives(xi, l)
-        u0, v0, w0, ph = S0 @ d
-        dv, dw = S1[1] @ d, S1[2] @ d
-        if self.formulation == "nonlinear":
-            us = us0 + self._partial_shortening(d, l, xi)
-        else:
-            us = 0.0
-        x = x0 + xi * l
-        # Euler-Bernoulli drops the sections' elastic rotation from the axial field (no
-        # rotary inertia of bending); torsional and rigid-body inertia of the section stay.
-        tilt = (y * dv + z * dw) if self.rotary_inertia else 0.0
-        return jnp.stack([x + u0 - tilt + us, y + v0 - z * ph, z + w0 + y * ph])
+        """:func:`jflex.fem.kinematics.point_position` with this beam's formulation."""
+        return kinematics.point_position(
+            d,
+            l,
+            x0,
+            us0,
+            xi,
+            y,
+            z,
+            nonlinear=self.formulation == "nonlinear",
+            rotary_inertia=self.rotary_inertia,
+        )
 
     def points(self, q_f: Float[Array, " nf"]) -> Float[Array, "P 3"]:
         """Body-frame positions u_G of all quadrature mass points."""
@@ -240,7 +216,7 @@ class Beam(eqx.Module):
         secs = self.element_sections()
 
         def per_element(de, le, xe, ue, sec):
-            yz, _ = self._section_points(sec)
+            yz, _ = kinematics.section_points(sec)
 
             def per_gauss(xi):
                 return jax.vmap(lambda p: self._point_position(de, le, xe, ue, xi, p[0], p[1]))(yz)
@@ -257,7 +233,7 @@ class Beam(eqx.Module):
         l = self.element_lengths()
 
         def per_element(le, sec):
-            _, frac = self._section_points(sec)
+            _, frac = kinematics.section_points(sec)
             return sec.rho * sec.A * le * jnp.outer(jnp.asarray(wg), frac)
 
         return jax.vmap(per_element)(l, secs).reshape(-1)
@@ -269,6 +245,34 @@ class Beam(eqx.Module):
         l, x0 = self.element_lengths()[e], self.element_starts()[e]
         us0 = self.shortening_before(q_f)[e] if self.formulation == "nonlinear" else 0.0
         return self._point_position(d, l, x0, us0, xi, 0.0, 0.0)
+
+    def centerline_fractions(self, per_element: int = 8) -> np.ndarray:
+        """Sample positions x / L: `per_element` equal steps in every element, plus the tip
+        (``per_element * n_elements + 1`` points, root first)."""
+        if per_element < 1:
+            raise ValueError(f"per_element must be >= 1, got {per_element}")
+        bounds = np.concatenate([[0.0], np.cumsum(self.element_fractions)])
+        xi = np.arange(per_element) / per_element
+        f = (bounds[:-1, None] + xi[None, :] * np.diff(bounds)[:, None]).reshape(-1)
+        return np.append(f, 1.0)
+
+    def centerline(self, q_f: Float[Array, " nf"], per_element: int = 8) -> Float[Array, "P 3"]:
+        """Body-frame positions u_G [m] (P, 3) of the centre line at
+        :meth:`centerline_fractions` (root to tip)."""
+        d = self.element_dofs(q_f)
+        l, x0 = self.element_lengths(), self.element_starts()
+        if self.formulation == "nonlinear":
+            us0 = self.shortening_before(q_f)
+        else:
+            us0 = jnp.zeros_like(l)
+        xi = jnp.asarray(np.arange(per_element) / per_element)
+
+        def element(de, le, x0e, use):
+            return jax.vmap(lambda s: self._point_position(de, le, x0e, use, s, 0.0, 0.0))(xi)
+
+        pts = jax.vmap(element)(d, l, x0, us0).reshape(-1, 3)
+        tip = self._point_position(d[-1], l[-1], x0[-1], us0[-1], 1.0, 0.0, 0.0)
+        return jnp.concatenate([pts, tip[None, :]])
 
     def rotation_at(self, q_f: Float[Array, " nf"], x_fraction: float) -> Float[Array, "3"]:
         """Small cross-section rotations (theta_x, theta_y, theta_z) = (phi, -w0', v0')."""

@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from . import kinematics
 from .ffr import BodyInertia
 from .quadrature import gauss_legendre
 from .shape import N_ELEM_DOF, N_NODE_DOF
@@ -82,9 +83,10 @@ def _point_data(beam: Beam, q_f, q_f_dot):
     secs = beam.element_sections()
     ne = beam.n_elements
     nonlinear = beam.formulation == "nonlinear"
+    rotary = beam.rotary_inertia
 
     if nonlinear:
-        sh = lambda de, le: beam._partial_shortening(de, le, 1.0)
+        sh = lambda de, le: kinematics.partial_shortening(de, le, 1.0)
         sigma = jax.vmap(jax.grad(sh))(d, l)  # (ne, 12)
         sh2 = jax.vmap(
             lambda de, dde, le: jax.jvp(
@@ -101,10 +103,12 @@ def _point_data(beam: Beam, q_f, q_f_dot):
         us0 = usd0 = usdd0 = jnp.zeros(ne)
 
     def per_element(de, dde, le, xe, ue, sec):
-        yz, frac = beam._section_points(sec)
+        yz, frac = kinematics.section_points(sec)
 
         def per_point(xi, p):
-            f = lambda x: beam._point_position(x, le, xe, ue, xi, p[0], p[1])
+            f = lambda x: kinematics.point_position(
+                x, le, xe, ue, xi, p[0], p[1], nonlinear=nonlinear, rotary_inertia=rotary
+            )
             g = lambda x: jax.jvp(f, (x,), (dde,))[1]
             u, ud = jax.jvp(f, (de,), (dde,))
             udd = jax.jvp(g, (de,), (dde,))[1]
