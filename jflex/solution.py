@@ -9,7 +9,6 @@ from jaxtyping import Array, Float, Int
 
 from ._results import RESULTS, result_message
 from .mbs import assemble, constraints, reactions
-from .mbs.body import FlexibleBody
 from .mbs.model import Model
 
 
@@ -67,10 +66,9 @@ class Solution(eqx.Module):
                     f"stiffening ratio {{:.3g}} > {s_lim:g}",
                 )
             worst = int(jnp.argmax(r))
-            beam = model.bodies[model.body_index(names[worst])].beam
             detail = f" Beam {names[worst]!r}: {what.format(float(r[worst]))}."
-            if beam.formulation == "linear" and code == RESULTS.deformation_limit._value:
-                detail += " The linear formulation lacks geometric stiffening: try 'nonlinear'."
+            if code == RESULTS.deformation_limit._value:
+                detail += model.body(names[worst]).deformation_advice()
         return f"simulation failed at t = {float(self.t_end):.4g} s: {msg}{detail}"
 
     def marker_position(self, marker: str, frame: str | None = None) -> Float[Array, "T 3"]:
@@ -83,13 +81,13 @@ class Solution(eqx.Module):
         return _marker_orientations(self.model, self.ts, self.q, marker)
 
     def tip_deflection(self, body: str, x: float | None = None) -> Float[Array, "T 3"]:
-        """Elastic displacement [m] of the beam's centre-line point x (default the tip) in
-        the body frame: u_G(x) - (x, 0, 0), foreshortening included."""
+        """Elastic displacement [m] (T, 3) of the point x [m] (default the tip) of a flexible
+        body in its body frame (:meth:`jflex.mbs.AbstractBody.elastic_displacement`; for a
+        beam u_G(x) - (x, 0, 0), foreshortening included)."""
         b = self.model.body(body)
-        if not isinstance(b, FlexibleBody):
+        if not b.is_flexible:
             raise ValueError(f"body {body!r} is not a beam")
-        frac = 1.0 if x is None else float(x) / float(b.beam.length)
-        b.beam.locate(frac)
+        frac = b.point_fraction(x)
         return _tip_deflections(self.model, self.q, body, frac)
 
     def multipliers(self) -> Float[Array, "T m"]:
@@ -175,10 +173,9 @@ def _marker_orientations(model, ts, q, marker):
 
 @eqx.filter_jit
 def _tip_deflections(model, q, body, frac):
-    beam = model.body(body).beam
+    b = model.body(body)
     qf = model.elastic_coords(q, body)
-    u = jax.vmap(lambda qi: beam.displacement_at(qi, frac))(qf)
-    return u - jnp.stack([frac * beam.length, jnp.zeros(()), jnp.zeros(())])[None, :]
+    return jax.vmap(lambda qi: b.elastic_displacement(qi, frac))(qf)
 
 
 @eqx.filter_jit

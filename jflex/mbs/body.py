@@ -23,52 +23,143 @@ from .marker import Frame
 
 
 class AbstractBody(eqx.Module):
-    """Interface of a body with `n_coords` elastic coordinates."""
+    """Interface of a body with `n_coords` elastic coordinates q_f.
+
+    Besides its FFR terms, a body says what the run monitors, the outputs, the animation
+    and the VTK export need (the deformation and stiffening ratios, the elastic
+    displacement of a point, a centre line to draw), so that a new body type shows up in
+    all of them. Rigid bodies give the documented neutral values (no elastic coordinates,
+    ratios 0, no centre line: drawn as their frame).
+    """
 
     name: eqx.AbstractVar[str]
 
+    # ---------------------------------------------------------------- FFR terms
     @property
     @abc.abstractmethod
-    def n_coords(self) -> int: ...
+    def n_coords(self) -> int:
+        """Number of elastic coordinates nf (0 for a rigid body; static)."""
 
     @abc.abstractmethod
-    def inertia(self, q_f) -> ffr.BodyInertia: ...
+    def inertia(self, q_f: Float[Array, " nf"]) -> ffr.BodyInertia:
+        """Mass integrals at the elastic state q_f."""
 
     @abc.abstractmethod
-    def applied_forces(self, A, omega, q_f, q_f_dot, gravity) -> Float[Array, " n"]:
+    def applied_forces(
+        self,
+        A: Float[Array, "3 3"],
+        omega: Float[Array, "3"],
+        q_f: Float[Array, " nf"],
+        q_f_dot: Float[Array, " nf"],
+        gravity: Float[Array, "3"],
+    ) -> Float[Array, " n"]:
         """Q_v + Q_g - K_f q_f - D q_f_dot, shape (6 + nf,)."""
 
     @abc.abstractmethod
-    def marker_names(self) -> tuple[str, ...]: ...
+    def terms(
+        self,
+        A: Float[Array, "3 3"],
+        omega: Float[Array, "3"],
+        q_f: Float[Array, " nf"],
+        q_f_dot: Float[Array, " nf"],
+        gravity: Float[Array, "3"],
+    ) -> tuple[Float[Array, "n n"], Float[Array, " n"]]:
+        """Mass matrix and applied forces together: ``(M_b, Q_b)``, (6 + nf, 6 + nf) and
+        (6 + nf,)."""
 
     @abc.abstractmethod
-    def marker_frame(self, q_f, marker: str | None):
-        """Body-frame position (3,) and rotation (3, 3) of a marker (None: the body frame)."""
-
-    @abc.abstractmethod
-    def marker_is_body_fixed(self, marker: str | None) -> bool: ...
-
-    @abc.abstractmethod
-    def marker_force(self, A, force, q_f, marker: str | None) -> Float[Array, " n"]:
-        """Generalized force (6 + nf,) of a global force [N] at the marker's origin."""
-
-    def mass_matrix(self, A, q_f) -> Float[Array, "n n"]:
-        return ffr.mass_matrix(A, self.inertia(q_f))
-
     def with_constants(self) -> "AbstractBody":
         """This body with its state-independent terms computed once (for the integrators,
         before their time loop); the same body where there are none."""
-        return self
 
-    def terms(self, A, omega, q_f, q_f_dot, gravity):
-        """Mass matrix and applied forces together: ``(M_b, Q_b)``."""
-        return self.mass_matrix(A, q_f), self.applied_forces(A, omega, q_f, q_f_dot, gravity)
+    @abc.abstractmethod
+    def strain_energy(self, q_f: Float[Array, " nf"]) -> Float[Array, ""]:
+        """Elastic strain energy [J] (0 for a rigid body)."""
 
-    def kinetic_energy(self, A, v, q_f) -> Float[Array, ""]:
+    def mass_matrix(self, A: Float[Array, "3 3"], q_f: Float[Array, " nf"]) -> Float[Array, "n n"]:
+        """Body mass matrix (6 + nf, 6 + nf) in ``[R_dot, omega, q_f_dot]``."""
+        return ffr.mass_matrix(A, self.inertia(q_f))
+
+    def kinetic_energy(
+        self, A: Float[Array, "3 3"], v: Float[Array, " n"], q_f: Float[Array, " nf"]
+    ) -> Float[Array, ""]:
+        """Kinetic energy [J] of the quasi-velocity v (6 + nf,)."""
         return 0.5 * v @ self.mass_matrix(A, q_f) @ v
 
-    def strain_energy(self, q_f) -> Float[Array, ""]:
-        return jnp.zeros(())
+    # ---------------------------------------------------------------- markers
+    @abc.abstractmethod
+    def marker_names(self) -> tuple[str, ...]:
+        """Names of the body's markers."""
+
+    @abc.abstractmethod
+    def marker_frame(
+        self, q_f: Float[Array, " nf"], marker: str | None
+    ) -> tuple[Float[Array, "3"], Float[Array, "3 3"]]:
+        """Body-frame position (3,) [m] and rotation (3, 3) of a marker (None: the body
+        frame)."""
+
+    @abc.abstractmethod
+    def marker_is_body_fixed(self, marker: str | None) -> bool:
+        """Whether the marker's frame is the body frame for every q_f (a tree joint's
+        child side must be)."""
+
+    @abc.abstractmethod
+    def marker_force(
+        self, A: Float[Array, "3 3"], force: Float[Array, "3"], q_f: Float[Array, " nf"], marker
+    ) -> Float[Array, " n"]:
+        """Generalized force (6 + nf,) of a global force [N] at the marker's origin."""
+
+    # ---------------------------------------------------------------- monitors and outputs
+    @property
+    @abc.abstractmethod
+    def is_flexible(self) -> bool:
+        """Whether the body deforms (static): the run monitors watch it, it has elastic
+        displacements and a centre line (False for a rigid body)."""
+
+    @abc.abstractmethod
+    def elastic_coordinate_names(self) -> tuple[str, ...]:
+        """A readable name for each of the `n_coords` elastic coordinates (without the
+        body's name; () for a rigid body)."""
+
+    @abc.abstractmethod
+    def deformation_ratio(self, q_f: Float[Array, " nf"]) -> Float[Array, ""]:
+        """Largest elastic translation / characteristic length [-]: how far the body is
+        from its small-deformation range (0 for a rigid body)."""
+
+    @abc.abstractmethod
+    def stiffening_ratio(self, q_f: Float[Array, " nf"]) -> Float[Array, ""]:
+        """Ratio [-] of the geometric-stiffening energy the body's model leaves out to its
+        bending energy (0 where the model includes it, and for a rigid body)."""
+
+    @abc.abstractmethod
+    def deformation_advice(self) -> str:
+        """A sentence appended when a run stops at the deformation limit because of this
+        body ("" for none)."""
+
+    @abc.abstractmethod
+    def point_fraction(self, x: float | None) -> float:
+        """The fraction of the length [-] (static) of the point at x [m] along the body
+        (None: the tip), for :meth:`elastic_displacement`.
+
+        **Raises:** ValueError for a point outside the body, or a body without elastic
+        displacements (rigid)."""
+
+    @abc.abstractmethod
+    def elastic_displacement(self, q_f: Float[Array, " nf"], fraction: float) -> Float[Array, "3"]:
+        """Elastic displacement [m] (3,) in the body frame of the point at `fraction`
+        (:meth:`point_fraction`): its position minus its undeformed position."""
+
+    @abc.abstractmethod
+    def centre_line(self, q_f: Float[Array, " nf"], per_element: int) -> Float[Array, "P 3"]:
+        """Body-frame points [m] (P, 3) of the line drawn for the body (animation, VTK),
+        root to tip, `per_element` samples per element (static); P = 0 for a rigid body,
+        which is drawn as its frame."""
+
+    @abc.abstractmethod
+    def centre_line_deflection(
+        self, q_f: Float[Array, " nf"], per_element: int
+    ) -> Float[Array, " P"]:
+        """Size [m] (P,) of the elastic displacement of each :meth:`centre_line` point."""
 
 
 class RigidBody(AbstractBody):
@@ -153,6 +244,43 @@ class RigidBody(AbstractBody):
     def marker_force(self, A, force, q_f, marker):
         u, _ = self.marker_frame(q_f, marker)
         return ffr.point_force(A, force, u, jnp.zeros((3, 0)))
+
+    def terms(self, A, omega, q_f, q_f_dot, gravity):
+        return self.mass_matrix(A, q_f), self.applied_forces(A, omega, q_f, q_f_dot, gravity)
+
+    def with_constants(self):
+        return self
+
+    def strain_energy(self, q_f):
+        return jnp.zeros(())
+
+    @property
+    def is_flexible(self) -> bool:
+        return False
+
+    def elastic_coordinate_names(self):
+        return ()
+
+    def deformation_ratio(self, q_f):
+        return jnp.zeros(())
+
+    def stiffening_ratio(self, q_f):
+        return jnp.zeros(())
+
+    def deformation_advice(self):
+        return ""
+
+    def point_fraction(self, x):
+        raise ValueError(f"body {self.name!r} is not a beam")
+
+    def elastic_displacement(self, q_f, fraction):
+        return jnp.zeros(3)
+
+    def centre_line(self, q_f, per_element):
+        return jnp.zeros((0, 3))
+
+    def centre_line_deflection(self, q_f, per_element):
+        return jnp.zeros(0)
 
 
 class FlexibleBody(AbstractBody):
@@ -248,3 +376,49 @@ class FlexibleBody(AbstractBody):
     def marker_force(self, A, force, q_f, marker):
         frac = 0.0 if marker is None else self.marker_fractions[marker]
         return self.beam.point_force(A, force, q_f, frac)
+
+    @property
+    def is_flexible(self) -> bool:
+        return True
+
+    def elastic_coordinate_names(self):
+        dof = ("u", "v", "w", "theta_x", "theta_y", "theta_z")
+        return tuple(f"node{int(k) // 6}.{dof[int(k) % 6]}" for k in self.beam.kept)
+
+    def deformation_ratio(self, q_f):
+        """Largest nodal elastic translation / length."""
+        tr = self.beam.nodal(q_f)[:, :3]
+        return jnp.max(jnp.linalg.norm(tr, axis=1)) / self.beam.length
+
+    def stiffening_ratio(self, q_f):
+        """:meth:`jflex.fem.Beam.stiffening_ratio` for the linear formulation (0 for the
+        nonlinear one, which includes the stiffening)."""
+        if self.beam.formulation == "linear":
+            return self.beam.stiffening_ratio(q_f)
+        return jnp.zeros(())
+
+    def deformation_advice(self):
+        if self.beam.formulation == "linear":
+            return " The linear formulation lacks geometric stiffening: try 'nonlinear'."
+        return ""
+
+    def point_fraction(self, x):
+        """x / L of the centre-line point x [m] (None: the tip, 1)."""
+        frac = 1.0 if x is None else float(x) / float(self.beam.length)
+        self.beam.locate(frac)
+        return frac
+
+    def elastic_displacement(self, q_f, fraction):
+        """u_G(x) - (x, 0, 0) of the centre-line point x = fraction * L, foreshortening
+        included."""
+        u = self.beam.displacement_at(q_f, fraction)
+        return u - jnp.stack([fraction * self.beam.length, jnp.zeros(()), jnp.zeros(())])
+
+    def centre_line(self, q_f, per_element):
+        """:meth:`jflex.fem.Beam.centerline`."""
+        return self.beam.centerline(q_f, per_element)
+
+    def centre_line_deflection(self, q_f, per_element):
+        fr = jnp.asarray(self.beam.centerline_fractions(per_element))
+        x = jnp.stack([fr * self.beam.length, 0 * fr, 0 * fr], 1)
+        return jnp.linalg.norm(self.beam.centerline(q_f, per_element) - x, axis=1)

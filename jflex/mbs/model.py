@@ -17,7 +17,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .._checks import check_value
-from .body import AbstractBody, FlexibleBody
+from .body import AbstractBody
 from .driver import PointForce
 from .joint import Joint
 from .marker import parse_marker
@@ -258,7 +258,8 @@ class Model(eqx.Module):
         return q[..., a:b]
 
     def flexible_bodies(self) -> tuple[str, ...]:
-        return tuple(b.name for b in self.bodies if isinstance(b, FlexibleBody))
+        """Names of the bodies that deform (:attr:`~jflex.mbs.AbstractBody.is_flexible`)."""
+        return tuple(b.name for b in self.bodies if b.is_flexible)
 
     def jump_times(self) -> tuple[float, ...]:
         """Times at which a driver's rate jumps (impulsive restarts of the integration)."""
@@ -286,10 +287,6 @@ class Model(eqx.Module):
                 for i in range(sl[0], sl[1]):
                     out[i] = f"{j.name}[{i - sl[0]}]"
         for b, (a, e) in zip(self.bodies, self.topology.elastic_slices):
-            if isinstance(b, FlexibleBody):
-                kept = b.beam.kept
-                dof = ("u", "v", "w", "theta_x", "theta_y", "theta_z")
-                for i in range(a, e):
-                    k = int(kept[i - a])
-                    out[i] = f"{b.name}.node{k // 6}.{dof[k % 6]}"
+            for i, n in zip(range(a, e), b.elastic_coordinate_names(), strict=True):
+                out[i] = f"{b.name}.{n}"
         return tuple(out)

@@ -7,28 +7,29 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._results import RESULTS
-from .body import FlexibleBody
 from .model import Model
 
 
 def deformation_ratios(model: Model, q: Float[Array, " n"]) -> Float[Array, " nb"]:
-    """Largest nodal elastic translation / length of each flexible body."""
-    out = []
-    for b, (a, e) in zip(model.bodies, model.topology.elastic_slices):
-        if isinstance(b, FlexibleBody):
-            tr = b.beam.nodal(q[a:e])[:, :3]
-            out.append(jnp.max(jnp.linalg.norm(tr, axis=1)) / b.beam.length)
+    """:meth:`~jflex.mbs.AbstractBody.deformation_ratio` of each flexible body (for a beam:
+    its largest nodal elastic translation / length)."""
+    out = [
+        b.deformation_ratio(q[a:e])
+        for b, (a, e) in zip(model.bodies, model.topology.elastic_slices)
+        if b.is_flexible
+    ]
     return jnp.stack(out) if out else jnp.zeros(0)
 
 
 def stiffening_ratios(model: Model, q: Float[Array, " n"]) -> Float[Array, " nb"]:
-    """Neglected-stiffening ratio (see :meth:`jflex.fem.Beam.stiffening_ratio`) of every beam
-    with the linear formulation (0 for nonlinear beams)."""
-    out = []
-    for b, (a, e) in zip(model.bodies, model.topology.elastic_slices):
-        if isinstance(b, FlexibleBody):
-            lin = b.beam.formulation == "linear"
-            out.append(b.beam.stiffening_ratio(q[a:e]) if lin else jnp.zeros(()))
+    """:meth:`~jflex.mbs.AbstractBody.stiffening_ratio` of each flexible body (for a beam
+    with the linear formulation :meth:`jflex.fem.Beam.stiffening_ratio`; 0 for nonlinear
+    beams)."""
+    out = [
+        b.stiffening_ratio(q[a:e])
+        for b, (a, e) in zip(model.bodies, model.topology.elastic_slices)
+        if b.is_flexible
+    ]
     return jnp.stack(out) if out else jnp.zeros(0)
 
 
