@@ -28,7 +28,7 @@ from hypothesis import given, settings
 
 from jflex._math import rotvec, vee
 
-# Each case is one compile of each route (a few seconds on 2 cores). Both formulations meet
+# Each case is one compile of each route. Both formulations meet
 # both element counts and both inertia models; seeds reuse the compiled functions.
 CASES = [
     ("nonlinear", 3, True),

@@ -134,7 +134,7 @@ BEAM_E, BEAM_G = 1e9, 4e8
 # Stiffness-proportional Rayleigh damping b: modal damping ratio b w / 2, i.e. about 2 for
 # the first bending mode of the stiff beam (w ~ 3.5e3 rad/s) and far above 1 for the
 # higher ones, so the tiny elastic vibrations die out instead of forcing the implicit
-# solver to resolve them (without it the 1 s run takes minutes). It acts on the elastic
+# solver to resolve them (without it the 1 s run takes far more steps). It acts on the elastic
 # rates only: the rigid-body limit is the same with or without it.
 BEAM_DAMPING = 1e-3
 
