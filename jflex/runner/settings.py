@@ -73,10 +73,8 @@ def time_grid(
 
 def solver_table() -> dict:
     """Solver kind ("implicit", "explicit", "generalized-alpha") -> solver class."""
-    try:
-        from jflex.solvers import SOLVERS
-    except ImportError:  # before the table moved to jflex.solvers (issue 16)
-        from jflex.solvers.ode import SOLVERS
+    from jflex.solvers import SOLVERS
+
     return SOLVERS
 
 
