@@ -117,6 +117,13 @@ def _add_solver_options(r) -> None:
         metavar="A",
         help="absolute tolerance (default 1e-8, or rtol * 1e-2 with --rtol)",
     )
+    r.add_argument(
+        "--step",
+        type=_positive_float,
+        metavar="H",
+        help="generalized-alpha: the fixed step [s] (default 0.001), or the first step with "
+        "--rtol/--atol (adaptive)",
+    )
     r.add_argument("--max-steps", type=_positive_int, metavar="N", help="step budget per segment")
 
 
@@ -193,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also write DIR/<example>.pvd and DIR/<example>_vtk/*.vtu for ParaView",
     )
-    r.add_argument("--progress", action="store_true", help="show the integrator's progress bar")
+    r.add_argument("--progress", action="store_true", help="show the integrator's progress in simulated time")
 
     sw = sub.add_parser(
         "sweep",
@@ -339,6 +346,7 @@ def _cmd_run(args) -> int:
         method=args.method,
         rtol=args.rtol,
         atol=args.atol,
+        step=args.step,
         max_steps=args.max_steps,
         out=args.out,
         plot=not args.no_plot,
@@ -413,6 +421,7 @@ def _cmd_sweep(args) -> int:
         method=args.method,
         rtol=args.rtol,
         atol=args.atol,
+        step=args.step,
         max_steps=args.max_steps,
         batch_size=args.batch_size,
         out=args.out,

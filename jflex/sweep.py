@@ -194,6 +194,7 @@ def sweep(
     method: str | None = None,
     rtol: float | None = None,
     atol: float | None = None,
+    step: float | None = None,
     max_steps: int | None = None,
     batch_size: int | None = None,
     out: str | Path | None = "results",
@@ -208,7 +209,7 @@ def sweep(
     parameter -> values (numbers); `fixed` further builder keywords for all variants;
     `zip_` pairs the i-th values instead of the full grid (see :func:`variants`);
     `outputs` output names to keep (default all of the example's); `t1`, `dt`, `solver`,
-    `method`, `rtol`, `atol`, `max_steps` as for :class:`jflex.runner.RunSpec`;
+    `method`, `rtol`, `atol`, `step`, `max_steps` as for :class:`jflex.runner.RunSpec`;
     `batch_size` variants per compiled call (default all of a structure group; the last
     batch is padded, so one compilation serves all); `out` folder (None: write nothing);
     `plot` the overlay PNG; `progress` a tqdm bar over batches (default: when stderr is a
@@ -254,7 +255,7 @@ def sweep(
         full_list.append(full)
         over_list.append(over)
     t1, dt, ts = time_grid(ex, t1, dt, R.load_reference(ex.reference))
-    solver_obj = make_solver(solver, method, rtol, atol)
+    solver_obj = make_solver(solver, method, rtol, atol, step)
     if batch_size is not None and int(batch_size) < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     stem = stem or f"{ex.name}-sweep"

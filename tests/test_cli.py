@@ -121,6 +121,12 @@ def test_list_prints_parameters_units_defaults(capsys):
         (["run", "spin-up", "--set", "n_elements=2", "--elements", "3"], "contradicts"),
         (["run", "spin-up", "--solver", "explicit", "--method", "kvaerno5"], "unknown explicit"),
         (["run", "spin-up", "--animate", "avi"], "invalid choice"),
+        (["run", "spin-up", "--solver", "implicit", "--step", "1e-3"], "option of the generalized"),
+        (["run", "spin-up", "--solver", "generalized-alpha", "--step", "0"], "--step"),
+        (
+            ["sweep", "spin-up", "--set", "omega_s=1,2", "--step", "1e-3"],
+            "option of the generalized",
+        ),
         (["run", "spin-up", "--deformation-scale", "-1"], ">= 0"),
         (["frobnicate"], "invalid choice"),
         (["sweep", "spin-upp", "--set", "omega_s=4:6:3"], "did you mean 'spin-up'"),

@@ -1,9 +1,11 @@
 """jflex.runner without simulating: the short reason of every failure code as
 `Solution.failure_message` writes it, the element counts of the logs and legends, and a
-spec checked before anything compiles."""
+spec checked before anything compiles; the generalized-alpha step of a run (one short run)."""
 
 from __future__ import annotations
 
+import io
+import time
 import types
 
 import numpy as np
@@ -127,3 +129,42 @@ def test_a_sweep_and_a_run_describe_the_solver_alike():
     s = runner.settings.solver_summary("implicit", solver, max_steps=10)
     assert s["rtol"] == 1e-5 and s["atol"] == pytest.approx(1e-7) and s["max_steps"] == 10
     assert list(runner.settings.solver_table()) == ["implicit", "explicit", "generalized-alpha"]
+
+
+def test_the_generalized_alpha_step_is_an_option_of_a_run(tmp_path):
+    """`step` (``--step``) sets generalized-alpha's fixed step, or its first step when a
+    tolerance makes it adaptive; the diffrax solvers reject it."""
+    fixed = runner.make_solver("generalized-alpha", step=2e-3)
+    assert float(fixed.dt) == 2e-3 and not fixed.adaptive
+    adaptive = runner.make_solver("generalized-alpha", rtol=1e-4, step=1e-4)
+    assert float(adaptive.dt) == 1e-4 and adaptive.adaptive
+    assert float(runner.make_solver("generalized-alpha").dt) == 1e-3  # the default
+    for kind in ("implicit", "explicit"):
+        with pytest.raises(ValueError, match="option of the generalized-alpha solver"):
+            runner.make_solver(kind, step=1e-3)
+    for bad in (0.0, -1e-3, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="step must be a positive"):
+            runner.make_solver("generalized-alpha", step=bad)
+    # a run takes the step: 0.05 s in steps of 5 ms is 10 steps
+    spec = runner.RunSpec(
+        "spin-up-stiff",
+        {"n_elements": 1},
+        t1=0.05,
+        dt=0.01,
+        solver="generalized-alpha",
+        step=5e-3,
+        out=None,
+        heartbeat=False,
+    )
+    res = runner.run(spec)
+    assert res.ok, res.error
+    assert int(res.stats["num_accepted_steps"]) == 10
+
+
+def test_the_heartbeat_says_how_to_see_the_simulated_time():
+    stream = io.StringIO()
+    with runner.Heartbeat("x: simulating", stream=stream, interval=0.05, hint="(hint)"):
+        time.sleep(0.2)
+    assert "x: simulating: still running" in stream.getvalue()
+    assert stream.getvalue().splitlines()[0].endswith("elapsed (hint)")
+    assert runner.stages.PROGRESS_HINT == "(--progress shows the simulated time)"

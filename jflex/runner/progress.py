@@ -44,10 +44,18 @@ class CompileTimer:
 
 class Heartbeat:
     """Context manager printing the elapsed time of a long step to `stream`: an updating
-    line on a terminal, otherwise a line every `interval` seconds."""
+    line on a terminal, otherwise a line every `interval` seconds, ending with `hint`."""
 
-    def __init__(self, label: str, stream=None, interval: float = 30.0, enabled: bool = True):
+    def __init__(
+        self,
+        label: str,
+        stream=None,
+        interval: float = 30.0,
+        enabled: bool = True,
+        hint: str = "",
+    ):
         self.label = label
+        self.hint = f" {hint}" if hint else ""
         self.stream = sys.stderr if stream is None else stream
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.interval = 1.0 if self.tty else interval
@@ -61,9 +69,11 @@ class Heartbeat:
             el = time.perf_counter() - self.t0
             try:
                 if self.tty:
-                    self.stream.write(f"\r  {self.label}: {el:.0f} s elapsed ")
+                    self.stream.write(f"\r  {self.label}: {el:.0f} s elapsed{self.hint} ")
                 else:
-                    self.stream.write(f"  {self.label}: still running, {el:.0f} s elapsed\n")
+                    self.stream.write(
+                        f"  {self.label}: still running, {el:.0f} s elapsed{self.hint}\n"
+                    )
                 self.stream.flush()
             except (ValueError, OSError):
                 return

@@ -83,15 +83,27 @@ def make_solver(
     method: str | None = None,
     rtol: float | None = None,
     atol: float | None = None,
+    step: float | None = None,
 ):
     """The integrator of `solver` ("implicit", "explicit" or "generalized-alpha") with
     `method`, `rtol` and `atol` (default rtol * 1e-2 when only rtol is given); ValueError
-    for bad choices. Generalized-alpha runs fixed 1 ms steps (rho_inf 0.8) unless a
-    tolerance is given, which makes it adaptive."""
+    for bad choices. Generalized-alpha runs fixed steps of `step` [s] (default 1 ms,
+    rho_inf 0.8) unless a tolerance is given, which makes it adaptive with `step` as the
+    first step; the diffrax solvers choose their steps from the tolerances (a `step`
+    raises)."""
     solvers = solver_table()
     if solver not in solvers:
         raise ValueError(f"unknown solver {solver!r}; choose one of {', '.join(solvers)}")
     skw = {}
+    if step is not None:
+        if solver != "generalized-alpha":
+            raise ValueError(
+                f"a step is an option of the generalized-alpha solver; the {solver} solver "
+                "chooses its steps from rtol and atol"
+            )
+        if not (math.isfinite(step) and step > 0):
+            raise ValueError(f"step must be a positive number of seconds, got {step}")
+        skw["dt"] = float(step)
     if solver == "generalized-alpha":
         if method is not None:
             raise ValueError("the generalized-alpha solver has no methods to choose from")

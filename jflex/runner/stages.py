@@ -51,7 +51,8 @@ class RunSpec:
     builder keywords; `t1` end time [s] (None: the example's); `dt` save spacing [s]
     (None: the reference's, else 0.01 s); `solver` "implicit", "explicit" or
     "generalized-alpha" (None: the example's), `method`, `rtol`, `atol` (default
-    rtol * 1e-2 when only rtol is given), `max_steps`; `out` folder for
+    rtol * 1e-2 when only rtol is given), `step` the generalized-alpha step [s] (the
+    first step when adaptive), `max_steps`; `out` folder for
     ``<stem>.csv/.npz/.json/.png`` (None: write nothing), `stem` (None: the example
     name); `plot`, `npz` those files; `animate` also ``<stem>.gif`` (True or "gif") or
     ``<stem>.mp4`` ("mp4", needs ffmpeg) with the elastic displacements magnified by
@@ -66,6 +67,7 @@ class RunSpec:
     method: str | None = None
     rtol: float | None = None
     atol: float | None = None
+    step: float | None = None
     max_steps: int | None = None
     out: str | Path | None = "results"
     stem: str | None = None
@@ -131,7 +133,7 @@ def plan(spec: RunSpec, log: Log = quiet) -> Plan:
     scale = spec.deformation_scale
     if not (math.isfinite(scale) and scale >= 0):
         raise ValueError(f"deformation scale must be >= 0, got {scale}")
-    solver_obj = make_solver(solver, spec.method, spec.rtol, spec.atol)
+    solver_obj = make_solver(solver, spec.method, spec.rtol, spec.atol, spec.step)
     sim_kw = {} if spec.max_steps is None else {"max_steps": int(spec.max_steps)}
     announce_replaced(spec.out, (f"{stem}.*", f"{stem}_vtk"), log)
     return Plan(
@@ -171,6 +173,11 @@ def build(p: Plan, log: Log = quiet) -> tuple[object, object, dict]:
     return model, y0, timings
 
 
+# the simulated time is known only inside the compiled run: a progress callback compiled
+# into it (which also keeps the run out of the persistent compilation cache) reports it
+PROGRESS_HINT = "(--progress shows the simulated time)"
+
+
 def _beating(p: Plan) -> bool:
     return p.spec.heartbeat and not p.spec.progress
 
@@ -187,7 +194,7 @@ def simulate(p: Plan, model, y0, log: Log = quiet) -> tuple[object, str | None, 
     c1 = CompileTimer.total
     t = time.perf_counter()
     with (
-        Heartbeat(f"{p.stem}: simulating", enabled=_beating(p)),
+        Heartbeat(f"{p.stem}: simulating", enabled=_beating(p), hint=PROGRESS_HINT),
         out_of_memory_as_error(model, "the simulation"),
     ):
         sol = jflex.simulate(
