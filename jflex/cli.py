@@ -200,7 +200,9 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also write DIR/<example>.pvd and DIR/<example>_vtk/*.vtu for ParaView",
     )
-    r.add_argument("--progress", action="store_true", help="show the integrator's progress in simulated time")
+    r.add_argument(
+        "--progress", action="store_true", help="show the integrator's progress in simulated time"
+    )
 
     sw = sub.add_parser(
         "sweep",
