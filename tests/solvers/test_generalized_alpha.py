@@ -278,7 +278,7 @@ def test_nearby_step_sizes_and_end_times_share_a_compilation():
     compiled program; a count in another size compiles anew."""
     import importlib
 
-    compiled = importlib.import_module("jflex.simulate")._integrate_generalized_alpha._cached
+    compiled = importlib.import_module("jflex.solvers.generalized_alpha")._integrate_jit._cached
     model = jflex.examples.spin_up_beam(n_elements=1)
     jflex.simulate(model, 0.7, n_save=3, solver=GA(dt=0.03))  # 25 iterations + 2 -> 28
     n = compiled._cache_size()
