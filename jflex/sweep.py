@@ -36,8 +36,8 @@ import numpy as np
 
 from . import results as R
 from .runner import (
+    choose_solver,
     is_number,
-    make_solver,
     out_of_memory_as_error,
     parse_value,
     resolve_parameters,
@@ -190,7 +190,7 @@ def sweep(
     outputs: Sequence[str] | None = None,
     t1: float | None = None,
     dt: float | None = None,
-    solver: str | None = None,
+    solver: str | object | None = None,
     method: str | None = None,
     rtol: float | None = None,
     atol: float | None = None,
@@ -255,7 +255,7 @@ def sweep(
         full_list.append(full)
         over_list.append(over)
     t1, dt, ts = time_grid(ex, t1, dt, R.load_reference(ex.reference))
-    solver_obj = make_solver(solver, method, rtol, atol, step)
+    solver, solver_obj = choose_solver(solver, method, rtol, atol, step)
     if batch_size is not None and int(batch_size) < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     stem = stem or f"{ex.name}-sweep"

@@ -168,3 +168,33 @@ def test_the_heartbeat_says_how_to_see_the_simulated_time():
     assert "x: simulating: still running" in stream.getvalue()
     assert stream.getvalue().splitlines()[0].endswith("elapsed (hint)")
     assert runner.stages.PROGRESS_HINT == "(--progress shows the simulated time)"
+
+
+def test_a_run_takes_an_integrator_object(tmp_path):
+    """`RunSpec(solver=...)` and `sweep(solver=...)` take an integrator object with its own
+    options (the spec's own solver options beside it raise); logs and summaries name it."""
+    from jflex.solvers import GeneralizedAlpha, Implicit
+
+    kind, obj = runner.choose_solver(GeneralizedAlpha(dt=5e-3))
+    assert kind == "generalized-alpha" and float(obj.dt) == 5e-3
+    assert runner.choose_solver("implicit", rtol=1e-5)[0] == "implicit"
+    for key in ("method", "rtol", "atol", "step"):
+        with pytest.raises(ValueError, match=f"{key} given beside a Implicit object"):
+            runner.choose_solver(Implicit(), **{key: "kvaerno3" if key == "method" else 1e-3})
+    spec = runner.RunSpec(
+        "spin-up-stiff",
+        {"n_elements": 1},
+        t1=0.05,
+        dt=0.01,
+        solver=GeneralizedAlpha(dt=5e-3),
+        out=None,
+        heartbeat=False,
+    )
+    p = runner.stages.plan(spec)
+    assert p.solver == "generalized-alpha" and p.solver_obj is spec.solver
+    res = runner.run(spec)
+    assert res.ok, res.error
+    assert int(res.stats["num_accepted_steps"]) == 10  # the object's 5 ms steps
+    assert runner.settings.solver_text(p.solver, p.solver_obj).startswith(
+        "generalized-alpha (GeneralizedAlpha generalized-alpha rho_inf 0.8, h 0.005 s"
+    )

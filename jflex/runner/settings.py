@@ -123,9 +123,47 @@ def make_solver(
     return solvers[solver](**skw)
 
 
+def choose_solver(
+    solver,
+    method: str | None = None,
+    rtol: float | None = None,
+    atol: float | None = None,
+    step: float | None = None,
+) -> tuple[str, object]:
+    """(kind, integrator) of a run: `solver` is a name of :func:`solver_table` (built by
+    :func:`make_solver` with the options) or an integrator object
+    (:class:`jflex.solvers.AbstractIntegrator`, which carries its own options: giving
+    `method`, `rtol`, `atol` or `step` beside it raises ValueError). The kind of an
+    object is its name in the table, else its class name."""
+    from jflex.solvers import AbstractIntegrator
+
+    if not isinstance(solver, AbstractIntegrator):
+        return solver, make_solver(solver, method, rtol, atol, step)
+    options = (("method", method), ("rtol", rtol), ("atol", atol), ("step", step))
+    given = [k for k, v in options if v is not None]
+    if given:
+        raise ValueError(
+            f"{', '.join(given)} given beside a {type(solver).__name__} object: set "
+            "them on the object itself"
+        )
+    names = [k for k, cls in solver_table().items() if type(solver) is cls]
+    return (names[0] if names else type(solver).__name__), solver
+
+
+def _option(solver, name):
+    """A float option of the solver (None where it has none, or it is traced)."""
+    try:
+        return float(getattr(solver, name))
+    except (AttributeError, TypeError, ValueError):
+        return None
+
+
 def solver_text(kind: str, solver) -> str:
     """The solver as the logs name it: 'implicit (Implicit kvaerno5, rtol 1e-06)'."""
-    return f"{kind} ({type(solver).__name__} {solver.method}, rtol {float(solver.rtol):g})"
+    method = getattr(solver, "method", None)
+    rtol = _option(solver, "rtol")
+    parts = [type(solver).__name__] + ([str(method)] if method else [])
+    return f"{kind} ({' '.join(parts)}" + ("" if rtol is None else f", rtol {rtol:g}") + ")"
 
 
 def solver_summary(kind: str, solver, **extra) -> dict:
@@ -133,9 +171,9 @@ def solver_summary(kind: str, solver, **extra) -> dict:
     return {
         "kind": kind,
         "class": type(solver).__name__,
-        "method": solver.method,
-        "rtol": float(solver.rtol),
-        "atol": float(solver.atol),
+        "method": getattr(solver, "method", None),
+        "rtol": _option(solver, "rtol"),
+        "atol": _option(solver, "atol"),
         **extra,
     }
 

@@ -23,7 +23,7 @@ from .progress import CompileTimer, Heartbeat, quiet
 from .settings import (
     announce_replaced,
     build_model,
-    make_solver,
+    choose_solver,
     solver_summary,
     solver_text,
     time_grid,
@@ -50,7 +50,8 @@ class RunSpec:
     """What to run: `example` a name or :class:`jflex.examples.Example`; `parameters`
     builder keywords; `t1` end time [s] (None: the example's); `dt` save spacing [s]
     (None: the reference's, else 0.01 s); `solver` "implicit", "explicit" or
-    "generalized-alpha" (None: the example's), `method`, `rtol`, `atol` (default
+    "generalized-alpha" (None: the example's) or an integrator object
+    (:class:`jflex.solvers.AbstractIntegrator`, with its own options), `method`, `rtol`, `atol` (default
     rtol * 1e-2 when only rtol is given), `step` the generalized-alpha step [s] (the
     first step when adaptive), `max_steps`; `out` folder for
     ``<stem>.csv/.npz/.json/.png`` (None: write nothing), `stem` (None: the example
@@ -63,7 +64,7 @@ class RunSpec:
     parameters: Mapping = dataclasses.field(default_factory=dict)
     t1: float | None = None
     dt: float | None = None
-    solver: str | None = None
+    solver: str | object | None = None
     method: str | None = None
     rtol: float | None = None
     atol: float | None = None
@@ -133,7 +134,7 @@ def plan(spec: RunSpec, log: Log = quiet) -> Plan:
     scale = spec.deformation_scale
     if not (math.isfinite(scale) and scale >= 0):
         raise ValueError(f"deformation scale must be >= 0, got {scale}")
-    solver_obj = make_solver(solver, spec.method, spec.rtol, spec.atol, spec.step)
+    solver, solver_obj = choose_solver(solver, spec.method, spec.rtol, spec.atol, spec.step)
     sim_kw = {} if spec.max_steps is None else {"max_steps": int(spec.max_steps)}
     announce_replaced(spec.out, (f"{stem}.*", f"{stem}_vtk"), log)
     return Plan(
