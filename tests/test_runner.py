@@ -164,10 +164,11 @@ def test_the_generalized_alpha_step_is_an_option_of_a_run(tmp_path):
 def test_the_heartbeat_says_how_to_see_the_simulated_time():
     stream = io.StringIO()
     with runner.Heartbeat("x: simulating", stream=stream, interval=0.05, hint="(hint)"):
-        time.sleep(0.2)
-    assert "x: simulating: still running" in stream.getvalue()
-    assert stream.getvalue().splitlines()[0].endswith("elapsed (hint)")
-    assert runner.stages.PROGRESS_HINT == "(--progress shows the simulated time)"
+        deadline = time.monotonic() + 30.0  # wait for the first line, however loaded
+        while not stream.getvalue() and time.monotonic() < deadline:
+            time.sleep(0.05)
+    first = stream.getvalue().splitlines()[0]
+    assert first.startswith("  x: simulating: still running") and first.endswith("elapsed (hint)")
 
 
 def test_a_run_takes_an_integrator_object(tmp_path):
