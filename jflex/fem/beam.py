@@ -64,8 +64,9 @@ class Beam(eqx.Module):
     formulation: str = eqx.field(static=True)
     rotary_inertia: bool = eqx.field(static=True)
     quadrature_order: int = eqx.field(static=True)
-    # K_f assembled once (see `with_stiffness`); None: assembled where it is used
+    # K_f and the element matrices computed once (see `with_stiffness`); None: where used
     stiffness_matrix: Float[Array, "nf nf"] | None
+    element_stiffness_matrices: Float[Array, "ne 12 12"] | None
 
     def __init__(
         self,
@@ -132,6 +133,7 @@ class Beam(eqx.Module):
         self.rotary_inertia = bool(rotary_inertia)
         self.quadrature_order = int(quadrature_order)
         self.stiffness_matrix = None
+        self.element_stiffness_matrices = None
 
     # ------------------------------------------------------------------ layout (static)
     @property
@@ -307,6 +309,13 @@ class Beam(eqx.Module):
         (:func:`jflex.fem.structured.terms`)."""
         return structured.terms(self, q_f, q_f_dot, jnp.asarray(omega, dtype=float))
 
+    def inertial_force(
+        self, A, v, v_dot, q_f, gravity
+    ) -> tuple[Float[Array, " n"], Float[Array, " nf"]]:
+        """``M_b v_dot - Q_v - Q_g`` (6 + nf,) and ``M_ff q_f_dot`` (nf,) without forming a
+        matrix (:func:`jflex.fem.structured.inertial_force`)."""
+        return structured.inertial_force(self, A, v, v_dot, q_f, jnp.asarray(gravity, dtype=float))
+
     def gravity_force(self, A, g, q_f) -> Float[Array, " n"]:
         """Generalized gravity Q_g (6 + nf,) for the global gravity vector g (paper 2.28)."""
         return ffr.gravity_force(A, jnp.asarray(g, dtype=float), self.inertia(q_f))
@@ -371,6 +380,8 @@ class Beam(eqx.Module):
 
     def element_stiffness(self) -> Float[Array, "ne 12 12"]:
         """Element stiffness matrices, the Hessians of the element strain energies."""
+        if self.element_stiffness_matrices is not None:
+            return self.element_stiffness_matrices
         z = jnp.zeros(N_ELEM_DOF)
         hess = jax.hessian(self._element_strain_energy)
         return jax.vmap(lambda l, s: hess(z, l, s))(self.element_lengths(), self.element_sections())
@@ -386,15 +397,24 @@ class Beam(eqx.Module):
         k = self.kept
         return K[np.ix_(k, k)]
 
+    def elastic_force(self, q_f: Float[Array, " nf"]) -> Float[Array, " nf"]:
+        """K_f q_f (nf,) element by element (O(nf); the same as ``stiffness() @ q_f``)."""
+        d = self.element_dofs(q_f)
+        return structured.scatter(self, jnp.einsum("eab,eb->ea", self.element_stiffness(), d))
+
     def with_stiffness(self) -> "Beam":
-        """This beam with K_f assembled once and kept (:meth:`stiffness` then returns it).
+        """This beam with K_f and its element matrices assembled once and kept
+        (:meth:`stiffness` and :meth:`element_stiffness` then return them).
 
         For the integrators, which call it before their time loop: the residual at every
         step then holds no Hessian of the strain energy, and reverse mode maps K_f's
         cotangent to the section's parameters once instead of at every step. A kept matrix
         does not follow later edits of the section (it is built from the values here)."""
         return eqx.tree_at(
-            lambda b: b.stiffness_matrix, self, self.stiffness(), is_leaf=lambda x: x is None
+            lambda b: (b.stiffness_matrix, b.element_stiffness_matrices),
+            self,
+            (self.stiffness(), self.element_stiffness()),
+            is_leaf=lambda x: x is None,
         )
 
     def damping(self, q_f: Float[Array, " nf"]) -> Float[Array, "nf nf"]:

@@ -42,7 +42,7 @@ def _element_index(beam: Beam) -> np.ndarray:
     return N_NODE_DOF * np.arange(beam.n_elements)[:, None] + np.arange(N_ELEM_DOF)[None, :]
 
 
-def _scatter(beam: Beam, v):
+def scatter(beam: Beam, v):
     """Sum element vectors (..., ne, 12) into the elastic coordinates: (..., nf)."""
     idx = _element_index(beam)
     lead = v.shape[:-2]
@@ -152,15 +152,15 @@ def terms(
     J = jnp.trace(uu) * jnp.eye(3) - uu
     # skew(u) Nloc column-wise
     uxN = jnp.cross(u[..., :, None], Nloc, axisa=2, axisb=2, axisc=2)
-    Nbar = _scatter(beam, jnp.einsum("ep,epia->iea", w, Nloc))
-    M_tf = _scatter(beam, jnp.einsum("ep,epia->iea", w, uxN))
+    Nbar = scatter(beam, jnp.einsum("ep,epia->iea", w, Nloc))
+    M_tf = scatter(beam, jnp.einsum("ep,epia->iea", w, uxN))
     M_ff = _scatter_blocks(beam, jnp.einsum("ep,epia,epib->eab", w, Nloc, Nloc))
 
     om = jnp.broadcast_to(omega, u.shape)
     b = jnp.cross(om, jnp.cross(om, u)) + 2.0 * jnp.cross(om, ud) + udd
     Qr = jnp.einsum("ep,epi->i", w, b)
     Qt = jnp.einsum("ep,epi->i", w, jnp.cross(u, b))
-    Qf = _scatter(beam, jnp.einsum("ep,epia,epi->ea", w, Nloc, b))
+    Qf = scatter(beam, jnp.einsum("ep,epia,epi->ea", w, Nloc, b))
 
     if nonlinear:
         C = _prefix(beam, sigma)  # (ne, nf)
@@ -174,6 +174,60 @@ def terms(
         Qf = Qf + C.T @ jnp.einsum("ep,ep->e", w, b[..., 0])
     inert = BodyInertia(mass, S, J, Nbar, M_tf, 0.5 * (M_ff + M_ff.T))
     return inert, jnp.concatenate([Qr, Qt, Qf])
+
+
+def _transpose(beam: Beam, Nloc, sigma, y):
+    """``sum_p N_p^T y_p`` (nf,) for body-frame point vectors y (ne, Pe, 3), with N_p of the
+    module docstring: the element sums scattered, plus ``C^T z`` (z_e = sum_p y_p[x]) as
+    ``sum_e' E_e'^T sigma_e' sum_{e > e'} z_e``: O(nf), no prefix matrix."""
+    f = scatter(beam, jnp.einsum("epia,epi->ea", Nloc, y))
+    if beam.formulation == "nonlinear":
+        z = jnp.sum(y[..., 0], axis=1)
+        after = jnp.sum(z) - jnp.cumsum(z)
+        f = f + scatter(beam, sigma * after[:, None])
+    return f
+
+
+def inertial_force(
+    beam: Beam,
+    A: Float[Array, "3 3"],
+    v: Float[Array, " n"],
+    v_dot: Float[Array, " n"],
+    q_f: Float[Array, " nf"],
+    gravity: Float[Array, "3"],
+) -> tuple[Float[Array, " n"], Float[Array, " nf"]]:
+    """``M_b v_dot - Q_v - Q_g`` (6 + nf,) and ``M_ff q_f_dot`` (nf,), matrix-free.
+
+    By d'Alembert over the mass points, ``sum_p w_p L_p^T (r_ddot_p - g)`` with the body-
+    frame point acceleration ``A^T R_ddot + alpha x u + omega x (omega x u) + 2 omega x
+    udot + uddot`` (uddot = N q_f_ddot plus the foreshortening's second-order rate), for
+    the quasi-velocity v = [R_dot, omega, q_f_dot] and its rate v_dot = [R_ddot, alpha,
+    q_f_ddot]. The same sums as :func:`terms` (equal to round-off, tested) at O(nf) work:
+    no (nf, nf) matrix is formed, which is what a residual evaluated at every Newton
+    iteration needs."""
+    omega, q_f_dot = v[3:6], v[6:]
+    R_ddot, alpha, q_f_ddot = v_dot[:3], v_dot[3:6], v_dot[6:]
+    u, Nloc, ud, udd, w, sigma = _point_data(beam, q_f, q_f_dot)
+    d2 = beam.element_dofs(q_f_ddot)
+    acc = jnp.einsum("epia,ea->epi", Nloc, d2)
+    if beam.formulation == "nonlinear":
+        s = jnp.sum(sigma * d2, axis=1)
+        acc = acc + (jnp.cumsum(s) - s)[:, None, None] * _EX[None, None, :]
+    om, al = jnp.broadcast_to(omega, u.shape), jnp.broadcast_to(alpha, u.shape)
+    a = (
+        (A.T @ (R_ddot - gravity))[None, None, :]
+        + jnp.cross(al, u)
+        + jnp.cross(om, jnp.cross(om, u))
+        + 2.0 * jnp.cross(om, ud)
+        + udd
+        + acc
+    )
+    wa = w[..., None] * a
+    f_r = A @ jnp.sum(wa, axis=(0, 1))
+    f_t = jnp.sum(jnp.cross(u, wa), axis=(0, 1))
+    f_f = _transpose(beam, Nloc, sigma, wa)
+    mff_qd = _transpose(beam, Nloc, sigma, w[..., None] * ud)
+    return jnp.concatenate([f_r, f_t, f_f]), mff_qd
 
 
 def quadratic_velocity(A: Float[Array, "3 3"], qv_body: Float[Array, " n"]) -> Float[Array, " n"]:

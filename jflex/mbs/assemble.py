@@ -103,8 +103,7 @@ def dynamic_residual(
     poses = body_poses(model, q, t)
     y = []
     for b, (R, A, qf), vb, ab in zip(model.bodies, poses, v, vdot):
-        Mb, Qb = b.terms(A, vb[3:6], qf, vb[6:], model.gravity)
-        y.append(Mb @ ab - Qb)
+        y.append(b.dynamic_force(A, vb, ab, qf, model.gravity))
     for ld in model.loads:
         body, marker = parse_marker(ld.marker)
         if body == GROUND:

@@ -68,6 +68,20 @@ class AbstractBody(eqx.Module):
         (6 + nf,)."""
 
     @abc.abstractmethod
+    def dynamic_force(
+        self,
+        A: Float[Array, "3 3"],
+        v: Float[Array, " n"],
+        v_dot: Float[Array, " n"],
+        q_f: Float[Array, " nf"],
+        gravity: Float[Array, "3"],
+    ) -> Float[Array, " n"]:
+        """``M_b v_dot - Q_b`` (6 + nf,) at the quasi-velocity v = [R_dot, omega, q_f_dot]
+        and its rate v_dot (the d'Alembert force that the equations of motion set to the
+        joint and load forces): what an implicit integrator's residual evaluates at every
+        Newton iteration, so a body with many coordinates computes it without forming M_b."""
+
+    @abc.abstractmethod
     def with_constants(self) -> "AbstractBody":
         """This body with its state-independent terms computed once (for the integrators,
         before their time loop); the same body where there are none."""
@@ -135,6 +149,19 @@ class AbstractBody(eqx.Module):
     def deformation_advice(self) -> str:
         """A sentence appended when a run stops at the deformation limit because of this
         body ("" for none)."""
+
+    @abc.abstractmethod
+    def elastic_nodes(self) -> np.ndarray:
+        """The node (static int array, (nf,)) of each elastic coordinate: the body's mass,
+        stiffness and damping terms couple a coordinate only with those of its own and the
+        neighbouring nodes (to first order in the deformation), which lets an integrator
+        build its Newton matrix from a few grouped residual evaluations. A body whose
+        coordinates all couple puts them on one node."""
+
+    @abc.abstractmethod
+    def marker_nodes(self, marker: str | None) -> tuple[int, ...]:
+        """The nodes (static) whose coordinates the frame of `marker` and a force there
+        depend on (to first order)."""
 
     @abc.abstractmethod
     def point_fraction(self, x: float | None) -> float:
@@ -248,6 +275,10 @@ class RigidBody(AbstractBody):
     def terms(self, A, omega, q_f, q_f_dot, gravity):
         return self.mass_matrix(A, q_f), self.applied_forces(A, omega, q_f, q_f_dot, gravity)
 
+    def dynamic_force(self, A, v, v_dot, q_f, gravity):
+        M, Q = self.terms(A, v[3:6], q_f, v[6:], gravity)
+        return M @ v_dot - Q
+
     def with_constants(self):
         return self
 
@@ -269,6 +300,12 @@ class RigidBody(AbstractBody):
 
     def deformation_advice(self):
         return ""
+
+    def elastic_nodes(self):
+        return np.zeros(0, dtype=int)
+
+    def marker_nodes(self, marker):
+        return ()
 
     def point_fraction(self, x):
         raise ValueError(f"body {self.name!r} is not a beam")
@@ -356,6 +393,15 @@ class FlexibleBody(AbstractBody):
         Q = qv + ffr.gravity_force(A, gravity, inert) + jnp.concatenate([jnp.zeros(6), elastic])
         return ffr.mass_matrix(A, inert), Q
 
+    def dynamic_force(self, A, v, v_dot, q_f, gravity):
+        b = self.beam
+        f, mff_qd = b.inertial_force(A, v, v_dot, q_f, gravity)  # O(nf): no M_b
+        q_f_dot = v[6:]
+        elastic = b.elastic_force(q_f) + (
+            b.damping_mass * mff_qd + b.damping_stiffness * b.elastic_force(q_f_dot)
+        )
+        return f + jnp.concatenate([jnp.zeros(6, dtype=f.dtype), elastic])
+
     def strain_energy(self, q_f):
         return self.beam.strain_energy(q_f)
 
@@ -401,6 +447,16 @@ class FlexibleBody(AbstractBody):
         if self.beam.formulation == "linear":
             return " The linear formulation lacks geometric stiffening: try 'nonlinear'."
         return ""
+
+    def elastic_nodes(self):
+        """The beam node of each kept nodal coordinate (6 per node, root first)."""
+        return np.asarray(self.beam.kept) // 6
+
+    def marker_nodes(self, marker):
+        """The nodes of the element holding the marker whose shape functions do not vanish
+        there (one node at an element's end)."""
+        e, xi = self.beam.locate(0.0 if marker is None else self.marker_fractions[marker])
+        return tuple(k for k, on in ((e, xi < 1.0), (e + 1, xi > 0.0)) if on)
 
     def point_fraction(self, x):
         """x / L of the centre-line point x [m] (None: the tip, 1)."""

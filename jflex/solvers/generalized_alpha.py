@@ -44,6 +44,7 @@ import numpy as np
 from .._results import RESULTS
 from ..mbs import assemble, constraints
 from ..mbs.monitors import monitor_code
+from . import sparsity
 from ._checks import _values, check_bool, check_choice, check_int, check_real
 from .integrator import AbstractIntegrator, Integration, check_mode
 
@@ -78,6 +79,11 @@ class GeneralizedAlpha(AbstractIntegrator):
       Reverse mode refines that matrix at every step, and a fresher one needs fewer
       refinements: a limit trades N + 1 residuals per rebuild in the forward run for
       fewer refinements in jax.grad.
+    - `newton_matrix`: how Newton's iteration matrix is built: "dense" (one residual
+      evaluation per column), "grouped" (columns grouped by the model's coupling
+      structure, :mod:`jflex.solvers.sparsity`: about 18 evaluations plus the border,
+      whatever the element count) or "auto" (default: grouped where that saves half the
+      evaluations or more, i.e. beams of about 10 elements and more).
     - `extrapolate`: start Newton from (q_ddot, lambda) extrapolated linearly from the last
       two steps (True) or from the last step's.
     - `derivative_solve`: how reverse mode solves with the transposed Jacobian at each
@@ -111,6 +117,7 @@ class GeneralizedAlpha(AbstractIntegrator):
     derivative_solve: str = eqx.field(static=True, default="refined")
     checkpoints: int | None = eqx.field(static=True, default=None)
     extrapolate: bool = eqx.field(static=True, default=True)
+    newton_matrix: str = eqx.field(static=True, default="auto")
 
     def __check_init__(self):
         check_real(self, "rho_inf", strict=False, high=1.0)
@@ -130,6 +137,7 @@ class GeneralizedAlpha(AbstractIntegrator):
         check_choice(self, "derivative_solve", ("refined", "exact"))
         check_int(self, "checkpoints", none=True)
         check_bool(self, "extrapolate")
+        check_choice(self, "newton_matrix", ("auto", "dense", "grouped"))
 
     @property
     def method(self) -> str:
@@ -303,7 +311,7 @@ def _fd_steps(x):
     return 1e-5 * (1.0 + jnp.abs(x))
 
 
-def _newton(x0, J0inv, p, method, active=True):
+def _newton(x0, J0inv, p, method, active=True, coloring=None):
     """Solve _residual(x, p) = 0 from x0 by Newton with the iteration matrix J0inv reused
     while it contracts well (refreshed otherwise). Returns (x, Jinv, converged,
     residual evaluations, non-finite start: not converged and the residual at x0 was NaN
@@ -317,6 +325,7 @@ def _newton(x0, J0inv, p, method, active=True):
     F = lambda x_: _residual(x_, p, method)
     N = x0.shape[0]
     eye = jnp.eye(N, dtype=x0.dtype)
+    n_build = N if coloring is None else coloring.n_colors
 
     def cond(c):
         return (~c["done"]) & (c["k"] < method.newton_max_steps)
@@ -325,11 +334,16 @@ def _newton(x0, J0inv, p, method, active=True):
         x, col = c["x"], c["col"]
         building = col >= 0
         ci = jnp.maximum(col, 0)
-        step = _fd_steps(x)[ci]
-        Fp = F(x + jnp.where(building, step, 0.0) * eye[ci])
-        J = jnp.where(building, c["J"].at[:, ci].set((Fp - c["F0"]) / step), c["J"])
-        finished = building & (col == N - 1)
+        if coloring is None:
+            step = _fd_steps(x)[ci]
+            Fp = F(x + jnp.where(building, step, 0.0) * eye[ci])
+            J = jnp.where(building, c["J"].at[:, ci].set((Fp - c["F0"]) / step), c["J"])
+        else:
+            Fp, J = _grouped_columns(F, x, c["F0"], c["J"], ci, building, coloring)
+        finished = building & (col == n_build - 1)
         start = (~building) & c["refresh"]
+        if coloring is not None and coloring.border_rows.size:
+            J = jax.lax.cond(finished, lambda: _border_rows(F, x, J, coloring), lambda: J)
         Jinv = jax.lax.cond(finished, lambda: jnp.linalg.inv(J), lambda: c["Jinv"])
         # a Newton update: with F at the iterate (kept while the columns were built)
         update = finished | ~(building | c["refresh"])
@@ -377,6 +391,32 @@ def _newton(x0, J0inv, p, method, active=True):
     x = out["x"]
     ok = out["done"] & jnp.all(jnp.isfinite(x))
     return x, out["Jinv"], ok, out["evals"], out["bad_start"] & ~ok
+
+
+def _grouped_columns(F, x, F0, J, color, building, coloring):
+    """One grouped difference (:mod:`jflex.solvers.sparsity`): the residual at x moved
+    along every column of `color` at once, and J with those columns filled in (each on
+    the rows it can reach: all rows for a border column, its own and the neighbouring
+    nodes of its body for an interior one). Returns (F there, J)."""
+    colors = jnp.asarray(coloring.colors)
+    body, node = jnp.asarray(coloring.body), jnp.asarray(coloring.node)
+    steps = _fd_steps(x)
+    mine = colors == color
+    Fp = F(x + jnp.where(building & mine, steps, 0.0))
+    reach = (body[None, :] < 0) | (
+        (body[:, None] == body[None, :]) & (jnp.abs(node[:, None] - node[None, :]) <= 1)
+    )
+    cols = jnp.where(reach, (Fp - F0)[:, None] / steps[None, :], 0.0)
+    return Fp, jnp.where(building & mine[None, :], cols, J)
+
+
+def _border_rows(F, x, J, coloring):
+    """J with its border rows (:mod:`jflex.solvers.sparsity`) replaced by the exact rows
+    of dF/dx at x, from vector-Jacobian products."""
+    rows = np.asarray(coloring.border_rows)
+    _, vjp = jax.vjp(F, x)
+    E = jnp.eye(x.shape[0], dtype=x.dtype)[rows]
+    return J.at[rows].set(jax.vmap(lambda e: vjp(e)[0])(E))
 
 
 # The root's derivative is that of the implicit-function theorem with the exact Jacobian J
@@ -547,6 +587,11 @@ def integrate(
     # compiled loop keeps a single copy of the equations of motion. Closed loops solve
     # the index-1 equations instead (the index-3 rows are singular at h = 0).
     open_tree = model.n_constraints == 0
+    groups = (
+        None
+        if method.newton_matrix == "dense"
+        else sparsity.coloring(model, force=method.newton_matrix == "grouped")
+    )
 
     def consistent(q, qd, t):
         qdd, lam = constraints.constrained_accelerations(model, q, qd, t)
@@ -614,7 +659,9 @@ def integrate(
         x_n = jnp.concatenate([c["state"][2], c["state"][4]])
         x0 = x_n + h_eff * c["x_rate"]
         p = _no_grad((model, c["state"], h_eff, t1))
-        x, J_new, ok, evals, bad = _newton(*_no_grad((x0, Jinv)), p, _no_grad(method), active)
+        x, J_new, ok, evals, bad = _newton(
+            *_no_grad((x0, Jinv)), p, _no_grad(method), active, groups
+        )
         built = ~jnp.all(J_new == Jinv)  # Newton built a new matrix
         return dict(
             valid=active,

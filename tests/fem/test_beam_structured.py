@@ -11,7 +11,7 @@ import pytest
 from helpers import fat_section, rel_err, terms_by_points
 
 from jflex._math import rotvec
-from jflex.fem import Beam, BeamSection
+from jflex.fem import Beam, BeamSection, ffr
 from jflex.fem.structured import quadratic_velocity
 
 FIELDS = ("mass", "first_moment", "inertia", "Nbar", "M_tf", "M_ff")
@@ -62,3 +62,43 @@ def test_structured_terms_equal_point_sums(formulation, reference, rotary_inerti
         # the foreshortening parts are exercised: they change M_ff by far more than round-off
         lin = _both(_beam("linear", reference, rotary_inertia), A, omega, q, qd)[1][0]
         assert rel_err(lin.M_ff, inert_ref.M_ff) > 1e-3
+
+
+@eqx.filter_jit
+def _dynamic_both(beam, A, v, v_dot, q, g):
+    new = beam.inertial_force(A, v, v_dot, q, g)
+    inert_ref, qv_ref = terms_by_points(beam, A, v[3:6], q, v[6:])
+    M = ffr.mass_matrix(A, inert_ref)
+    ref = M @ v_dot - qv_ref - ffr.gravity_force(A, g, inert_ref)
+    return new, (ref, inert_ref.M_ff @ v[6:])
+
+
+@pytest.mark.parametrize(
+    "formulation, reference, rotary_inertia",
+    [
+        ("nonlinear", "clamped-free", True),
+        ("nonlinear", "pinned-pinned", False),
+        ("linear", "clamped-free", True),
+    ],
+)
+def test_matrix_free_inertial_force_equals_dense_terms(formulation, reference, rotary_inertia):
+    """`Beam.inertial_force` (the residual's O(nf) d'Alembert sums) against M_b v_dot - Q_v
+    - Q_g with M_b, Q_v from the dense point Jacobian, at a large random state."""
+    beam = _beam(formulation, reference, rotary_inertia)
+    rng = np.random.default_rng(11)
+    n = 6 + beam.n_coords
+    q = jnp.asarray(0.2 * rng.normal(size=beam.n_coords))
+    v, v_dot = jnp.asarray(rng.normal(size=n)), jnp.asarray(rng.normal(size=n))
+    A, g = rotvec(jnp.asarray(rng.normal(size=3))), jnp.asarray([0.3, -9.81, 1.2])
+    (f, mff_qd), (f_ref, mff_qd_ref) = _dynamic_both(beam, A, v, v_dot, q, g)
+    assert rel_err(f, f_ref) < 1e-13
+    assert rel_err(mff_qd, mff_qd_ref) < 1e-13
+
+
+def test_elastic_force_equals_stiffness_matrix():
+    beam = _beam("nonlinear", "pinned-pinned", True)
+    q = jnp.asarray(np.random.default_rng(3).normal(size=beam.n_coords))
+    K = beam.stiffness()
+    assert rel_err(beam.elastic_force(q), K @ q) < 1e-14
+    kept = beam.with_stiffness()
+    assert rel_err(kept.elastic_force(q), K @ q) < 1e-14

@@ -61,8 +61,18 @@ class SpringMass(mbs.AbstractBody):
     def terms(self, A, omega, q_f, q_f_dot, gravity):
         return self.mass_matrix(A, q_f), self.applied_forces(A, omega, q_f, q_f_dot, gravity)
 
+    def dynamic_force(self, A, v, v_dot, q_f, gravity):
+        M, Q = self.terms(A, v[3:6], q_f, v[6:], gravity)
+        return M @ v_dot - Q
+
     def with_constants(self):
         return self
+
+    def elastic_nodes(self):
+        return np.zeros(1, dtype=int)
+
+    def marker_nodes(self, marker):
+        return (0,)
 
     def strain_energy(self, q_f):
         return 0.5 * self.stiffness * q_f[0] ** 2
