@@ -216,8 +216,7 @@ def simulate(
         if bad is not None:
             raise ValueError(f"simulate: y0's {name}[{bad[0]}] is {bad[1]}: must be finite")
     if model.n_constraints:
-        q0, qd0 = constraints.assemble_state(model, q0, qd0, t0f)
-        constraints.check_constraints(model, q0, t0f)
+        q0, qd0 = constraints.assemble_state(model, q0, qd0, t0f, check=True)
     bounds = jnp.asarray([t0f, *jumps, t1f])
     budget = solver.step_budget(t0f, t1f, ts_np, jumps, m == 0, max_steps)
     check_memory(ts_np.size, n, m, solver, budget, mode=mode)

@@ -76,6 +76,11 @@ class Solution(eqx.Module):
         with `frame` = another marker, relative to that frame and in its axes."""
         return _marker_positions(self.model, self.ts, self.q, marker, frame)
 
+    def marker_positions(self, *markers: str) -> tuple[Float[Array, "T 3"], ...]:
+        """Global positions [m] of several markers over time, as :meth:`marker_position`
+        gives each, from one compiled program."""
+        return _marker_positions_many(self.model, self.ts, self.q, tuple(markers))
+
     def marker_orientation(self, marker: str) -> Float[Array, "T 3 3"]:
         """Global axes (3, 3) of a marker over time."""
         return _marker_orientations(self.model, self.ts, self.q, marker)
@@ -162,6 +167,15 @@ def _marker_positions(model, ts, q, marker, frame):
             return r
         r0, A0 = assemble.marker_pose(model, qi, t, frame)
         return A0.T @ (r - r0)
+
+    return jax.vmap(f)(ts, q)
+
+
+@eqx.filter_jit
+def _marker_positions_many(model, ts, q, markers):
+    def f(t, qi):
+        poses = assemble.body_poses(model, qi, t)
+        return tuple(assemble.marker_global(model, poses, m)[0] for m in markers)
 
     return jax.vmap(f)(ts, q)
 

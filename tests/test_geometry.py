@@ -51,8 +51,8 @@ def test_centerline_and_bodies_equal_marker_poses(formulation):
     @jax.vmap
     def reference(qk, tk):
         poses = assemble.body_poses(model, qk, tk)  # marker_pose without repeating these
-        beam = [assemble._marker_global(model, poses, f"beam.p{i}")[0] for i in range(fr.size)]
-        rigid = [assemble._marker_global(model, poses, n) for n in ("hub", "tip_mass")]
+        beam = [assemble.marker_global(model, poses, f"beam.p{i}")[0] for i in range(fr.size)]
+        rigid = [assemble.marker_global(model, poses, n) for n in ("hub", "tip_mass")]
         return jnp.stack(beam), rigid
 
     ref_pts, rigid = reference(q, ts)

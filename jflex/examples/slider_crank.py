@@ -138,9 +138,7 @@ def slider_crank_outputs(sol) -> dict:
     """t, crank_angle [rad], slider_x [m] and rod_mid_deflection [m] (signed distance of
     the rod's midpoint from the chord pin -> slider, positive on its CCW side), as in the
     reference CSV."""
-    pin = sol.marker_position("rod")
-    mid = sol.marker_position("rod.mid")
-    tip = sol.marker_position("rod.tip")
+    pin, mid, tip = sol.marker_positions("rod", "rod.mid", "rod.tip")
     chord = tip - pin
     e = chord / jnp.linalg.norm(chord, axis=1, keepdims=True)
     normal = jnp.stack([-e[:, 1], e[:, 0], jnp.zeros_like(e[:, 0])], axis=1)

@@ -19,7 +19,9 @@ from .marker import parse_marker
 from .model import GROUND, Model
 
 
-def _marker_global(model: Model, poses, ref: str):
+def marker_global(model: Model, poses, ref: str):
+    """Global position (3,) and axes (3, 3) of the marker `ref` given the body poses of
+    :func:`body_poses`."""
     body, marker = parse_marker(ref)
     if body == GROUND:
         return jnp.zeros(3), jnp.eye(3)
@@ -42,7 +44,7 @@ def body_poses(model: Model, q: Float[Array, " n"], t, delta=None) -> list:
     for k, j in enumerate(model.joints):
         sl = top.joint_slices[k]
         qj = j.coordinates(t, q[sl[0] : sl[1]] if sl is not None else jnp.zeros(0))
-        Rp, Ap = _marker_global(model, poses, j.parent)
+        Rp, Ap = marker_global(model, poses, j.parent)
         tj, Rj = j.motion.transform(qj)
         Rm, Am = Rp + Ap @ tj, Ap @ Rj
         if delta is not None:
@@ -203,4 +205,4 @@ def gravity_energy(model: Model, q, t) -> Float[Array, ""]:
 
 def marker_pose(model: Model, q, t, ref: str):
     """Global position (3,) and axes (3, 3) of a marker ("body" or "body.marker")."""
-    return _marker_global(model, body_poses(model, q, t), ref)
+    return marker_global(model, body_poses(model, q, t), ref)

@@ -25,8 +25,8 @@ def _cut_frames(model: Model, q, t, delta=None):
     poses = assemble.body_poses(model, q, t, delta)
     out = []
     for j in model.cut_joints:
-        rp, Ap = assemble._marker_global(model, poses, j.parent)
-        rc, Ac = assemble._marker_global(model, poses, j.child)
+        rp, Ap = assemble.marker_global(model, poses, j.parent)
+        rc, Ac = assemble.marker_global(model, poses, j.child)
         out.append((rp, Ap, rc, Ac))
     return out
 
@@ -108,7 +108,11 @@ def check_constraints(model: Model, q, t, *, tol: float = 1e-9) -> None:
     """
     if model.n_constraints == 0 or not _is_concrete(model, q, t):
         return
-    Cq = np.asarray(constraint_jacobian(model, jnp.asarray(q), t))
+    _check_rank(model, np.asarray(_jacobian(model, jnp.asarray(q), t)), tol)
+
+
+def _check_rank(model: Model, Cq: np.ndarray, tol: float) -> None:
+    """:func:`check_constraints` on the constraint Jacobian `Cq` (m, n)."""
     scale = max(np.linalg.norm(Cq, 2), 1e-300)
     kept = np.zeros((0, Cq.shape[1]))
     bad = []
@@ -133,17 +137,24 @@ def check_constraints(model: Model, q, t, *, tol: float = 1e-9) -> None:
         )
 
 
+@eqx.filter_jit
+def _jacobian(model, q, t):
+    """:func:`constraint_jacobian` as one compiled program (not op by op)."""
+    return constraint_jacobian(model, q, t)
+
+
 def _is_concrete(*xs) -> bool:
     return not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(xs))
 
 
 def assemble_state(
-    model: Model, q, qd, t, *, tol: float = 1e-9, iterations: int = 12
+    model: Model, q, qd, t, *, tol: float = 1e-9, iterations: int = 12, check: bool = False
 ) -> tuple[Float[Array, " n"], Float[Array, " n"]]:
     """Consistent initial conditions: the smallest change of the tree-joint coordinates
     with C(q, t) = 0 (`iterations` Gauss-Newton steps with minimum-norm corrections), then
     of their rates with C_q q_dot + C_t = 0; elastic coordinates are left as given.
-    Differentiable (a fixed number of steps).
+    Differentiable (a fixed number of steps). `check`: also run
+    :func:`check_constraints` at the assembled state (from the same compiled program).
 
     **Raises:** ValueError naming the cut joint with the largest residual when the
     position equations cannot be satisfied (the start is not assemblable); checked only
@@ -153,10 +164,11 @@ def assemble_state(
     qd = jnp.asarray(qd, dtype=float)
     if model.n_constraints == 0:
         return q, qd
-    q, qd = _assemble(model, q, qd, t, iterations)
+    q, qd, C, Cd, Cq = _assemble(model, q, qd, t, iterations)
     if _is_concrete(model, q, t):
-        C = np.asarray(constraint_residual(model, q, t))
-        Cd = np.asarray(constraint_velocity(model, q, qd, t))
+        # the residuals come out of the compiled program: evaluated here op by op, they
+        # would compile hundreds of one-operation programs
+        C, Cd = np.asarray(C), np.asarray(Cd)
         if np.all(np.isfinite(C)) and np.max(np.abs(C)) <= tol and np.max(np.abs(Cd)) > 1e-8:
             names = _joint_of_row(model)
             worst = int(np.argmax(np.abs(Cd)))
@@ -174,6 +186,8 @@ def assemble_state(
                 f"(residual {float(finite[worst]):.3g} after {iterations} Newton steps); "
                 "check the marker positions, the joint axes and the initial joint coordinates"
             )
+        if check:
+            _check_rank(model, np.asarray(Cq), 1e-9)
     return q, qd
 
 
@@ -199,7 +213,8 @@ def _assemble(model, q, qd, t, iterations):
     q = jax.lax.fori_loop(0, iterations, newton, q)
     Cq = constraint_jacobian(model, q, t) * mask[None, :]
     qd = qd - mask * (jnp.linalg.pinv(Cq) @ constraint_velocity(model, q, qd, t))
-    return q, qd
+    C, Cd = constraint_residual(model, q, t), constraint_velocity(model, q, qd, t)
+    return q, qd, C, Cd, constraint_jacobian(model, q, t)
 
 
 def project_velocity(model: Model, q, qd, t, M=None):

@@ -261,8 +261,17 @@ class Model(eqx.Module):
         """Names of the bodies that deform (:attr:`~jflex.mbs.AbstractBody.is_flexible`)."""
         return tuple(b.name for b in self.bodies if b.is_flexible)
 
+    def rate_jump_times(self) -> tuple[float, ...]:
+        """Times at which a driver's rate jumps (impulsive restarts: the generalized
+        momentum is kept while the velocities jump)."""
+        ts = set()
+        for j in self.joints:
+            ts.update(getattr(j.driver, "jump_times", ()))
+        return tuple(sorted(ts))
+
     def jump_times(self) -> tuple[float, ...]:
-        """Times at which a driver's rate jumps (impulsive restarts of the integration)."""
+        """Times at which a driver's rate, an actuator or a load jumps (the integration
+        restarts there; see :meth:`rate_jump_times` for the impulsive ones)."""
         ts = set()
         for j in self.joints:
             ts.update(getattr(j.driver, "jump_times", ()))

@@ -77,4 +77,4 @@ def tree_joint_reactions(model: Model, q, qd, qdd, lam, t) -> Float[Array, "k 6"
 def tree_joint_frames(model: Model, q, t) -> Float[Array, "k 3 3"]:
     """Global axes of every tree joint's child marker frame (the reactions' axes)."""
     poses = assemble.body_poses(model, q, t)
-    return jnp.stack([assemble._marker_global(model, poses, j.child)[1] for j in model.joints])
+    return jnp.stack([assemble.marker_global(model, poses, j.child)[1] for j in model.joints])

@@ -242,8 +242,8 @@ def memory_bytes(method: GeneralizedAlpha, n: int, m: int, max_steps: int, mode=
 
 def fixed_step_iterations(method: GeneralizedAlpha, t0, t1, ts, jumps, open_tree):
     """Loop iterations of a fixed-step run from t0 to t1 [s] with save times `ts` and
-    driver jumps `jumps` (the steps, plus the h = 0 solves of an open tree at the start and
-    after each jump): the time grid of `integrate`, replayed in float64. None where it is
+    driver jumps `jumps` (the steps, plus the h = 0 solves for the consistent accelerations
+    at the start and after each jump; `open_tree` does not matter): the time grid of `integrate`, replayed in float64. None where it is
     not known before the run: adaptive steps, or a traced `dt` (under jit/vmap/grad).
 
     A known count lets the loop be sized to the run, so that reverse mode keeps a
@@ -265,7 +265,7 @@ def fixed_step_iterations(method: GeneralizedAlpha, t0, t1, ts, jumps, open_tree
             i += 1
         t = float(_step_to(t, h, stops[i], np.where)[1])
         k += 1
-    return k + ((1 + len(jumps)) if open_tree else 0)
+    return k + 1 + len(jumps)
 
 
 def _step_to(t, h, nxt, where):
@@ -289,7 +289,11 @@ def _kinematics(method: GeneralizedAlpha, qdd, state, h):
 
 
 def _residual(x, p, method: GeneralizedAlpha):
-    """Scaled step residual [M q'' + C_q^T lambda - Q; C / (beta h^2)] at x = (q'', lambda)."""
+    """Scaled step residual [M q'' + C_q^T lambda - Q; C / (beta h^2)] at x = (q'', lambda).
+
+    At h = 0 (the consistent accelerations at the start and after a driver jump) the
+    constraint rows are the acceleration-level ones, d^2/dt^2 C(q(t), t) = C_q q'' + ...:
+    the index-1 equations, solved by the same Newton on the same compiled residual."""
     model, state, h, t1 = p
     n, m = model.n_coords, model.n_constraints
     beta = method.coefficients()[3]
@@ -299,7 +303,19 @@ def _residual(x, p, method: GeneralizedAlpha):
     if m == 0:
         return r1
     C, vjp = jax.vjp(lambda q_: constraints.constraint_residual(model, q_, t1), q)
-    return jnp.concatenate([r1 + vjp(lam)[0], C / (beta * h**2)])
+
+    def acceleration_level():
+        zero = jnp.zeros((), dtype=q.dtype)
+        path = lambda s: constraints.constraint_residual(
+            model, q + s * qd + 0.5 * s**2 * qdd, t1 + s
+        )
+        return jax.jvp(lambda s: jax.jvp(path, (s,), (jnp.ones_like(s),))[1], (zero,), (zero + 1,))[
+            1
+        ]
+
+    h_safe = jnp.where(h > 0, h, 1.0)
+    rows = jax.lax.cond(h > 0, lambda: C / (beta * h_safe**2), acceleration_level)
+    return jnp.concatenate([r1 + vjp(lam)[0], rows])
 
 
 def _fd_steps(x):
@@ -582,26 +598,21 @@ def integrate(
     stops = jnp.concatenate([ts, bounds])
     interior = bounds[1:-1]
 
-    # Open trees get their consistent accelerations (at the start and after a driver jump)
-    # from the step's own Newton solve with h = 0, where the residual is M q'' - Q: the
-    # compiled loop keeps a single copy of the equations of motion. Closed loops solve
-    # the index-1 equations instead (the index-3 rows are singular at h = 0).
-    open_tree = model.n_constraints == 0
+    # The consistent accelerations (at the start and after a driver jump) come from the
+    # step's own Newton solve with h = 0, where the residual is M q'' + C_q^T lambda - Q
+    # with the acceleration-level constraint rows (`_residual`): the compiled loop keeps a
+    # single copy of the equations of motion, open tree or closed loop.
+    # A driver's rate jump restarts with the generalized momentum kept (an impulsive
+    # restart); a force's jump (an actuator or load cut-off) only restarts the accelerations.
+    rate_jumps = jnp.asarray(model.rate_jump_times(), dtype=y0.dtype)
     groups = (
         None
         if method.newton_matrix == "dense"
         else sparsity.coloring(model, force=method.newton_matrix == "grouped")
     )
 
-    def consistent(q, qd, t):
-        qdd, lam = constraints.constrained_accelerations(model, q, qd, t)
-        return qdd, lam
-
     q0, qd0 = y0[:n], y0[n:]
-    if open_tree:
-        qdd0, lam0 = jnp.zeros(n, dtype=y0.dtype), jnp.zeros(0, dtype=y0.dtype)
-    else:
-        qdd0, lam0 = consistent(q0, qd0, t0)
+    qdd0, lam0 = jnp.zeros(n, dtype=y0.dtype), jnp.zeros(model.n_constraints, dtype=y0.dtype)
     y_init = jnp.concatenate([q0, qd0])
     ys0 = jnp.where((ts <= t0 + eps)[:, None], y_init[None, :], jnp.inf)
     izero = jnp.zeros((), dtype=jnp.int64 if jax.config.jax_enable_x64 else jnp.int32)
@@ -639,7 +650,7 @@ def integrate(
         accepted=izero,
         rejected=izero,
         evals=izero,
-        init=jnp.asarray(open_tree),
+        init=jnp.asarray(True),
         age=izero,  # steps solved with the current iteration matrix
         pending=pending0,
     )
@@ -703,20 +714,17 @@ def integrate(
             failed_code = RESULTS.newton_failed._value
         accept = accept & valid
         collapsed = collapsed & valid
-        # driver jump at t1: impulsive restart, then consistent accelerations
+        # a jump at t1: restart (a rate jump impulsively), then the next iteration's h = 0
+        # solve gives the consistent accelerations
         at_jump = jnp.any(jnp.abs(interior - t1) <= eps) if interior.size else jnp.asarray(False)
         y_new = jnp.concatenate([q, qd])
         at_jump = at_jump & ~init & valid
-        if interior.size:
+        if rate_jumps.size:
+            at_rate_jump = at_jump & jnp.any(jnp.abs(rate_jumps - t1) <= eps)
             y_jump = jax.lax.cond(
-                at_jump, lambda: constraints.momentum_jump(model, y_new, t1), lambda: y_new
+                at_rate_jump, lambda: constraints.momentum_jump(model, y_new, t1), lambda: y_new
             )
             q, qd = y_jump[:n], y_jump[n:]
-            if not open_tree:  # open trees: the next iteration's h = 0 solve
-                qddj, lamj = jax.lax.cond(
-                    at_jump, lambda: consistent(q, qd, t1), lambda: (qdd, lam)
-                )
-                qdd, a, lam = qddj, jnp.where(at_jump, qddj, a), lamj
             y_new = jnp.concatenate([q, qd])
         # a failed step whose residual was NaN or infinite from Newton's start is the
         # model's (a NaN force, parameter or state), not the step's: non_finite
@@ -752,7 +760,7 @@ def integrate(
         new = dict(
             t=jnp.where(accept, t1, t),
             h=jnp.where(valid, h_next, h),
-            init=jnp.where(valid, open_tree & accept & at_jump, c["init"]),
+            init=jnp.where(valid, accept & at_jump, c["init"]),
             state=state,
             h_last=jnp.where(accept, h_eff, c["h_last"]),
             x_rate=jnp.where(valid, x_rate, c["x_rate"]) if method.extrapolate else c["x_rate"],

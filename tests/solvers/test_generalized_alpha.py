@@ -236,7 +236,7 @@ def test_fixed_step_count_is_the_loops_iteration_count(case):
     """A fixed-step run's loop is sized by `fixed_step_iterations` (a float64 replay of the
     time grid, before the run): the count equals the steps the run takes plus its h = 0
     solves, for save times on and off the step grid (steps split to end on them), a closed
-    loop (no h = 0 solves) and a driver jump (an impulsive restart and an h = 0 solve after
+    loop (its h = 0 solve at the start) and a driver jump (an impulsive restart and an h = 0 solve after
     it); and a run given exactly that budget completes."""
     import sys
     from pathlib import Path
@@ -261,7 +261,7 @@ def test_fixed_step_count_is_the_loops_iteration_count(case):
     known = ga.fixed_step_iterations(GA(dt=dt), 0.0, t1, ts, jumps, open_tree)
     sol = jflex.simulate(model, t1, y0=y0, ts=ts, solver=GA(dt=dt), max_steps=known)
     assert int(sol.result) == 0, sol.failure_message()
-    h0_solves = (1 + len(jumps)) if open_tree else 0
+    h0_solves = 1 + len(jumps)  # consistent accelerations, closed loops included
     assert known == int(sol.stats["num_steps"]) + h0_solves
     # saves off the grid and jumps split steps; the four-bar's saves are on it
     split = int(sol.stats["num_steps"]) - round(t1 / dt)
