@@ -100,8 +100,7 @@ def _add_solver_options(r) -> None:
         "--solver",
         choices=tuple(solver_table()),
         default=None,
-        help="integrator (default: the example's; generalized-alpha for the slider-crank and "
-        "the spatial manipulator, implicit Kvaerno5 otherwise)",
+        help="integrator (default: the example's, generalized-alpha for all paper examples)",
     )
     r.add_argument(
         "--method",
@@ -121,8 +120,8 @@ def _add_solver_options(r) -> None:
         "--step",
         type=_positive_float,
         metavar="H",
-        help="generalized-alpha: the fixed step [s] (default 0.001), or the first step with "
-        "--rtol/--atol (adaptive)",
+        help="generalized-alpha: the fixed step [s] (default: the example's, see `jflex list "
+        "NAME`, else 0.001), or the first step with --rtol/--atol (adaptive)",
     )
     r.add_argument("--max-steps", type=_positive_int, metavar="N", help="step budget per segment")
 
@@ -314,6 +313,8 @@ def _cmd_list(args) -> int:
     for ex in exs:
         print(f"{ex.name}: {ex.description}")
         print(f"  end time t1 = {ex.t1:g} s; reference: {ex.reference or 'none'}")
+        step = f", step {ex.step:g} s" if ex.step is not None else ""
+        print(f"  default solver: {ex.solver}{step}")
         outs = ", ".join(f"{k} [{u}]" if u else k for k, u in ex.units.items())
         print(f"  outputs: {outs}")
         print("  parameters:")

@@ -37,6 +37,7 @@ import numpy as np
 from . import results as R
 from .runner import (
     choose_solver,
+    example_step,
     is_number,
     out_of_memory_as_error,
     parse_value,
@@ -255,6 +256,7 @@ def sweep(
         full_list.append(full)
         over_list.append(over)
     t1, dt, ts = time_grid(ex, t1, dt, R.load_reference(ex.reference))
+    step = example_step(ex, solver, rtol, atol, step)
     solver, solver_obj = choose_solver(solver, method, rtol, atol, step)
     if batch_size is not None and int(batch_size) < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")

@@ -124,7 +124,7 @@ def test_list_prints_parameters_units_defaults(capsys):
         (["run", "spin-up", "--solver", "implicit", "--step", "1e-3"], "option of the generalized"),
         (["run", "spin-up", "--solver", "generalized-alpha", "--step", "0"], "--step"),
         (
-            ["sweep", "spin-up", "--set", "omega_s=1,2", "--step", "1e-3"],
+            ["sweep", "spin-up", "--set", "omega_s=1,2", "--solver", "implicit", "--step", "1e-3"],
             "option of the generalized",
         ),
         (["run", "spin-up", "--deformation-scale", "-1"], ">= 0"),
@@ -265,7 +265,9 @@ def test_run_console_script(run_dir):
     s = json.loads((out / "spin-up.json").read_text())
     assert s["result"]["ok"] and s["parameters"]["n_elements"] == 1
     assert s["parameters"]["length"] == 10.0 and s["overrides"] == {"n_elements": 1}
-    assert s["solver"]["method"] == "kvaerno5" and s["stats"]["num_steps"] > 0
+    # the example's default: generalized-alpha with its own 10 ms step
+    assert s["solver"]["method"] == "generalized-alpha rho_inf 0.8, h 0.01 s"
+    assert s["stats"]["num_steps"] == 50
     assert s["timings"]["simulate_s"] > 0
     m = s["comparison"]["columns"]["tip_transverse"]
     assert s["reference"] == "spinup_flexible.csv" and m["rmse"] < 1e-4

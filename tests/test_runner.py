@@ -106,7 +106,13 @@ def test_plan_checks_the_spec_before_compiling(tmp_path):
     p = runner.stages.plan(runner.RunSpec("spin-up", {"n_elements": 1}, t1=0.25, dt=0.05, out=None))
     assert p.stem == "spin-up" and p.overrides == {"n_elements": 1} and p.applies
     np.testing.assert_array_equal(p.ts, [0.0, 0.05, 0.1, 0.15, 0.2, 0.25])
-    assert p.solver == "implicit" and p.animation is None
+    assert p.solver == "generalized-alpha" and p.animation is None
+    assert float(p.solver_obj.dt) == 0.01 and not p.solver_obj.adaptive  # the example's step
+    # a tolerance makes it adaptive, another solver ignores the example's step
+    adaptive = runner.stages.plan(runner.RunSpec("spin-up", rtol=1e-4, out=None)).solver_obj
+    assert adaptive.adaptive and float(adaptive.dt) == 1e-3
+    implicit = runner.stages.plan(runner.RunSpec("spin-up", solver="implicit", out=None))
+    assert implicit.solver == "implicit"
     for spec, match in [
         (runner.RunSpec("spin-up", {"n_elemnts": 1}), "n_elements"),
         (runner.RunSpec("spin-up", t1=-1.0), "t1 must be a positive time"),

@@ -67,7 +67,7 @@ def test_sweep_rejects_bad_requests_before_building():
     with pytest.raises(ValueError, match="has no output 'tip'"):
         S.sweep("spin-up", {"omega_s": [1.0]}, outputs=["tip"], out=None)
     with pytest.raises(ValueError, match="unknown implicit method"):
-        S.sweep("spin-up", {"omega_s": [1.0]}, method="rk4", out=None)
+        S.sweep("spin-up", {"omega_s": [1.0]}, solver="implicit", method="rk4", out=None)
 
 
 def test_a_sweep_too_large_for_the_memory_stops_before_compiling(monkeypatch):

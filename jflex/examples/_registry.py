@@ -64,7 +64,9 @@ class Example:
     `build(**params) -> Model`; `initial_state(model) -> (q, qd)`; `outputs(solution) ->
     dict of columns` named as in the reference CSV; `reference`: CSV file name in
     shared/reference (None if there is none); `t1` [s] default end time; `solver` the
-    default integrator ("implicit", "explicit" or "generalized-alpha").
+    default integrator ("implicit", "explicit" or "generalized-alpha"); `step` [s] the
+    generalized-alpha step of a run that names no step or tolerance (None: the
+    integrator's default).
     """
 
     name: str
@@ -76,6 +78,7 @@ class Example:
     description: str
     units: dict
     solver: str = "implicit"
+    step: float | None = None
 
     def parameters(self) -> list[Parameter]:
         out = []

@@ -117,6 +117,11 @@ register(
         reference="spinup_flexible.csv",
         description="Flexible planar spin-up beam (paper 4.1, Fig. 4): L 10 m, w_s 6 rad/s.",
         units={"t": "s", "tip_transverse": "m", "tip_axial": "m"},
+        # generalized-alpha, 10 ms steps: the step's error (5e-5 m on the flexible tip)
+        # is far below the FFR model's (2.2e-3 m); Kvaerno5 (rtol 1e-6) is ~80x slower
+        # for no visible gain (benchmarks/RESULTS.md)
+        solver="generalized-alpha",
+        step=0.01,
     )
 )
 
@@ -130,5 +135,10 @@ register(
         reference="spinup_stiff.csv",
         description="Stiff planar spin-up beam (paper 4.1, Fig. 5): L 3 m; linear ~ nonlinear.",
         units={"t": "s", "tip_transverse": "m", "tip_axial": "m"},
+        # generalized-alpha, 10 ms steps: the step's error (5e-5 m on the flexible tip)
+        # is far below the FFR model's (2.2e-3 m); Kvaerno5 (rtol 1e-6) is ~80x slower
+        # for no visible gain (benchmarks/RESULTS.md)
+        solver="generalized-alpha",
+        step=0.01,
     )
 )

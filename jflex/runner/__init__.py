@@ -21,6 +21,7 @@ from .progress import Heartbeat as Heartbeat
 from .progress import log_to as log_to
 from .settings import MAX_SAVE_TIMES as MAX_SAVE_TIMES
 from .settings import choose_solver as choose_solver
+from .settings import example_step as example_step
 from .settings import make_solver as make_solver
 from .settings import reference_spacing as reference_spacing
 from .settings import save_times as save_times

@@ -123,6 +123,15 @@ def make_solver(
     return solvers[solver](**skw)
 
 
+def example_step(example, solver, rtol=None, atol=None, step=None) -> float | None:
+    """The generalized-alpha step of a run of `example`: `step` if given, else the
+    example's own (:attr:`jflex.examples.Example.step`) when the run is generalized-alpha
+    by name with no tolerance (a tolerance makes it adaptive)."""
+    if step is not None or solver != "generalized-alpha" or rtol is not None or atol is not None:
+        return step
+    return getattr(example, "step", None)
+
+
 def choose_solver(
     solver,
     method: str | None = None,

@@ -24,6 +24,7 @@ from .settings import (
     announce_replaced,
     build_model,
     choose_solver,
+    example_step,
     solver_summary,
     solver_text,
     time_grid,
@@ -134,7 +135,8 @@ def plan(spec: RunSpec, log: Log = quiet) -> Plan:
     scale = spec.deformation_scale
     if not (math.isfinite(scale) and scale >= 0):
         raise ValueError(f"deformation scale must be >= 0, got {scale}")
-    solver, solver_obj = choose_solver(solver, spec.method, spec.rtol, spec.atol, spec.step)
+    step = example_step(ex, solver, spec.rtol, spec.atol, spec.step)
+    solver, solver_obj = choose_solver(solver, spec.method, spec.rtol, spec.atol, step)
     sim_kw = {} if spec.max_steps is None else {"max_steps": int(spec.max_steps)}
     announce_replaced(spec.out, (f"{stem}.*", f"{stem}_vtk"), log)
     return Plan(
