@@ -83,7 +83,7 @@ class GeneralizedAlpha(AbstractIntegrator):
       evaluation per column), "grouped" (columns grouped by the model's coupling
       structure, :mod:`jflex.solvers.sparsity`: about 18 evaluations plus the border,
       whatever the element count) or "auto" (default: grouped where that saves half the
-      evaluations or more, i.e. beams of about 10 elements and more).
+      evaluations or more, e.g. a cantilever of 6 elements or more).
     - `extrapolate`: start Newton from (q_ddot, lambda) extrapolated linearly from the last
       two steps (True) or from the last step's.
     - `derivative_solve`: how reverse mode solves with the transposed Jacobian at each
