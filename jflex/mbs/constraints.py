@@ -99,7 +99,10 @@ def _joint_of_row(model: Model) -> list[str]:
     return names
 
 
-def check_constraints(model: Model, q, t, *, tol: float = 1e-9) -> None:
+_RANK_TOL = 1e-9  # relative to the largest singular value of C_q
+
+
+def check_constraints(model: Model, q, t, *, tol: float = _RANK_TOL) -> None:
     """Raise ValueError naming the cut joint(s) whose constraint rows are redundant or
     conflicting (rank-deficient C_q at the state q, t); no-op for open trees.
 
@@ -187,7 +190,7 @@ def assemble_state(
                 "check the marker positions, the joint axes and the initial joint coordinates"
             )
         if check:
-            _check_rank(model, np.asarray(Cq), 1e-9)
+            _check_rank(model, np.asarray(Cq), _RANK_TOL)
     return q, qd
 
 

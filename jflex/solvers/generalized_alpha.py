@@ -243,8 +243,9 @@ def memory_bytes(method: GeneralizedAlpha, n: int, m: int, max_steps: int, mode=
 def fixed_step_iterations(method: GeneralizedAlpha, t0, t1, ts, jumps, open_tree):
     """Loop iterations of a fixed-step run from t0 to t1 [s] with save times `ts` and
     driver jumps `jumps` (the steps, plus the h = 0 solves for the consistent accelerations
-    at the start and after each jump; `open_tree` does not matter): the time grid of `integrate`, replayed in float64. None where it is
-    not known before the run: adaptive steps, or a traced `dt` (under jit/vmap/grad).
+    at the start and after each jump; `open_tree` does not matter): the time grid of
+    `integrate`, replayed in float64. None where it is not known before the run: adaptive
+    steps, or a traced `dt` (under jit/vmap/grad).
 
     A known count lets the loop be sized to the run, so that reverse mode keeps a
     checkpoint of every step (see `integrate`)."""
@@ -305,13 +306,13 @@ def _residual(x, p, method: GeneralizedAlpha):
     C, vjp = jax.vjp(lambda q_: constraints.constraint_residual(model, q_, t1), q)
 
     def acceleration_level():
-        zero = jnp.zeros((), dtype=q.dtype)
+        # C along q(s) = q + s qd + s^2/2 qdd, t + s: its second derivative at s = 0
         path = lambda s: constraints.constraint_residual(
             model, q + s * qd + 0.5 * s**2 * qdd, t1 + s
         )
-        return jax.jvp(lambda s: jax.jvp(path, (s,), (jnp.ones_like(s),))[1], (zero,), (zero + 1,))[
-            1
-        ]
+        rate = lambda s: jax.jvp(path, (s,), (jnp.ones_like(s),))[1]
+        zero = jnp.zeros((), dtype=q.dtype)
+        return jax.jvp(rate, (zero,), (jnp.ones_like(zero),))[1]
 
     h_safe = jnp.where(h > 0, h, 1.0)
     rows = jax.lax.cond(h > 0, lambda: C / (beta * h_safe**2), acceleration_level)
