@@ -37,13 +37,23 @@ def coupler_point(theta1):
     return b_pin, c_pin, theta4
 
 
-def four_bar(theta1=np.pi / 3, omega=5.0, coupler_mass=1.0, closing="point-on-line", offset=0.0):
+def four_bar(
+    theta1=np.pi / 3,
+    omega=5.0,
+    coupler_mass=1.0,
+    closing="point-on-line",
+    offset=0.0,
+    g=0.0,
+    stiffness=0.0,
+    rest=0.0,
+):
     """Free (unforced, no gravity) crank-rocker four-bar, started at crank angle theta1 and
     rate omega. Tree: pivot "A" (crank), pin "B" (coupler), pivot "D" (rocker); the loop
     closes at "C" with a point-on-line along z (the planar revolute). The initial coupler
     angle is off by 0.01 rad so the start must be assembled. `closing="revolute"` closes
     with a 3D revolute instead (redundant in a planar loop); `offset` [m] shifts the
-    rocker pivot along x (too far: the loop cannot close)."""
+    rocker pivot along x (too far: the loop cannot close). `g` [m/s^2] along -y and a
+    torsion spring at "A" (`stiffness` [N m/rad], `rest` [rad]) load it (same structure)."""
     b_pin, c_pin, theta4 = coupler_point(theta1)
     theta2 = np.arctan2(c_pin[1] - b_pin[1], c_pin[0] - b_pin[0]) - theta1
     bodies = [
@@ -59,9 +69,9 @@ def four_bar(theta1=np.pi / 3, omega=5.0, coupler_mass=1.0, closing="point-on-li
     )
     joints = [
         mbs.Fixed("weld", "ground", "base"),
-        mbs.Revolute("A", "ground", "crank", q0=theta1, qd0=omega),
+        mbs.Revolute("A", "ground", "crank", q0=theta1, qd0=omega, stiffness=stiffness, rest=rest),
         mbs.Revolute("B", "crank.end", "coupler", q0=theta2 + 0.01),
         mbs.Revolute("D", "base.D", "rocker", q0=theta4),
         close,
     ]
-    return jflex.Model(bodies, joints)
+    return jflex.Model(bodies, joints, gravity=(0.0, -g, 0.0))

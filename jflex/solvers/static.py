@@ -1,48 +1,69 @@
-"""Static equilibrium: Q*(q, 0, t) = 0 by Newton (optimistix), differentiable by the
-implicit function theorem."""
+"""Static equilibrium: Q*(q, 0, t) = 0, with C(q, t) = 0 and the cut joints' multipliers
+for closed loops, by the Newton of the implicit integrators (:mod:`jflex.solvers.newton`)
+on the matrix-free residual of the time loop, in one compiled program; differentiable by
+the implicit-function theorem."""
 
 from __future__ import annotations
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import optimistix as optx
 from jaxtyping import Array, Float
 
 from .._results import SimulationError
-from ..mbs import assemble
+from ..mbs import assemble, constraints
 from ..mbs.model import Model
+from .newton import newton
 
 
-def _accelerations(q, model, t):
-    """Accelerations at rest: zero at equilibrium."""
-    return assemble.accelerations(model, q, jnp.zeros_like(q), t)
+def _forces_at_rest(y, model, t):
+    """Residual of equilibrium at rest, y = (q (n,), lambda (m,)) -> (n + m,): the
+    generalized force ``Q*(q, 0, t) + C_q^T lambda`` [N, N m] and the cut joints'
+    ``C(q, t)``: the time loop's residual at q_dot = q_ddot = 0 (no mass matrix, no
+    solve)."""
+    n = model.n_coords
+    q, lam = y[:n], y[n:]
+    zero = jnp.zeros_like(q)
+    force = -assemble.dynamic_residual(model, q, zero, zero, t)
+    if model.n_constraints == 0:
+        return force
+    C, vjp = jax.vjp(lambda q_: constraints.constraint_residual(model, q_, t), q)
+    return jnp.concatenate([force + vjp(lam)[0], C])
+
+
+@eqx.filter_custom_jvp
+def _root(model, t, y0, *, atol, rtol, max_steps):
+    """(y, converged): Newton from y0 on values (no gradients), the matrix built by
+    forward differences in the loop (one residual copy in the program)."""
+    model, t, y0 = jax.lax.stop_gradient((model, t, y0))
+    nan = jnp.full((y0.size, y0.size), jnp.nan, dtype=y0.dtype)
+    y, _, ok, _, _ = newton(
+        lambda y_: _forces_at_rest(y_, model, t),
+        y0,
+        nan,
+        atol=atol,
+        rtol=rtol,
+        max_steps=max_steps,
+        stop_by_rate=False,
+    )
+    return y, ok
+
+
+@_root.def_jvp
+def _root_jvp(primals, tangents, *, atol, rtol, max_steps):
+    """Implicit-function theorem at the root: dy = -J^-1 (dF/dp dp), J exact (jacfwd)."""
+    model, t, y0 = primals
+    dmodel, dt, _ = tangents
+    y, ok = _root(model, t, y0, atol=atol, rtol=rtol, max_steps=max_steps)
+    J = jax.jacfwd(lambda y_: _forces_at_rest(y_, model, t))(y)
+    _, dF = eqx.filter_jvp(lambda m_, t_: _forces_at_rest(y, m_, t_), (model, t), (dmodel, dt))
+    return (y, ok), (-jnp.linalg.solve(J, dF), None)
 
 
 @eqx.filter_jit
-def _preconditioner(model, q, t):
-    """LU factors of the Jacobian J0 of the accelerations at the initial guess (constant);
-    of the identity where J0 is singular (Newton then fails as it would without it)."""
-    J = jax.jacfwd(_accelerations)(q, model, t)
-    d = jnp.abs(jnp.diag(jax.scipy.linalg.lu_factor(J)[0]))
-    singular = ~jnp.all(jnp.isfinite(d)) | (
-        jnp.min(d, initial=jnp.inf) <= 1e-14 * jnp.max(d, initial=0.0)
-    )
-    J = jnp.where(singular, jnp.eye(J.shape[0]), J)
-    return jax.lax.stop_gradient(jax.scipy.linalg.lu_factor(J))
-
-
-def _residual(q, args):
-    """The accelerations at rest preconditioned by their Jacobian J0 at the initial guess.
-
-    Newton's iterates are affine invariant (the same as for the bare accelerations), but
-    optimistix stops only once |residual| < atol, and the round-off floor of the bare
-    accelerations (amplified by the small rotary inertia of a beam) lies above atol for a
-    cantilever of 4 or more elements. J0^-1 a(q) is in coordinate units, with a floor at
-    round-off of q. Module-level so that repeated calls with a new model of the same
-    structure reuse the compiled solve."""
-    model, t, lu = args
-    return jax.scipy.linalg.lu_solve(lu, _accelerations(q, model, t))
+def _solve(model, t, y0, atol, rtol, max_steps):
+    """Module-level, so that a new model of the same structure reuses the program."""
+    return _root(model, t, y0, atol=atol, rtol=rtol, max_steps=max_steps)
 
 
 def static_equilibrium(
@@ -55,7 +76,11 @@ def static_equilibrium(
     max_steps: int = 50,
     throw: bool = True,
 ) -> tuple[Float[Array, " n"], Float[Array, " n"]]:
-    """Coordinates at rest under the loads at time `t` (prescribed joints at their t-values).
+    """Coordinates at rest under the loads at time `t` (prescribed joints at their t-values;
+    a closed loop closed, its cut joints' reactions solved with it).
+
+    Newton stops once its correction of every coordinate is below ``atol + rtol |q|``
+    (and, for the multipliers, ``atol + rtol |lambda|`` [N, N m]).
 
     **Returns:** `(q, qd)` with qd = 0, ready as `y0` for :func:`jflex.simulate`.
 
@@ -64,25 +89,22 @@ def static_equilibrium(
     """
     q0 = model.initial_state()[0] if q_guess is None else jnp.asarray(q_guess, dtype=float)
     zero = jnp.zeros_like(q0)
+    y0 = jnp.concatenate([q0, jnp.zeros(model.n_constraints, dtype=q0.dtype)])
     tt = jnp.asarray(t, dtype=float)
-
-    sol = optx.root_find(
-        _residual,
-        optx.Newton(rtol=rtol, atol=atol),
-        q0,
-        args=(model, tt, _preconditioner(model, q0, tt)),
-        max_steps=max_steps,
-        throw=False,
-    )
-    ok = sol.result == optx.RESULTS.successful
+    y, ok = _solve(model, tt, y0, float(atol), float(rtol), int(max_steps))
+    q = y[: model.n_coords]
     try:
         ok = bool(ok)
     except Exception:  # traced: leave the check to the caller
-        return sol.value, zero
+        return q, zero
     if throw and not ok:
-        raise SimulationError(
-            f"static equilibrium at t = {t} s did not converge in {max_steps} Newton steps: "
-            f"{optx.RESULTS[sol.result]}. Is every free coordinate held by a joint, spring "
-            "or the elasticity of a beam?"
+        why = (
+            f"Newton took the maximum number of steps ({max_steps}) without converging"
+            if bool(jnp.all(jnp.isfinite(y)))
+            else "Newton's matrix is singular or the forces are not finite"
         )
-    return sol.value, zero
+        raise SimulationError(
+            f"static equilibrium at t = {t} s did not converge: {why}. Is every free "
+            "coordinate held by a joint, spring or the elasticity of a beam?"
+        )
+    return q, zero

@@ -1,18 +1,23 @@
-"""Static equilibrium (Newton on the accelerations at rest) against closed-form statics.
+"""Static equilibrium (Newton on the forces at rest) against closed-form statics.
 
 Cantilevers are nodally exact with cubic Hermite elements and consistent loads (Euler-
 Bernoulli statics; the rotary inertia does not act at rest), so the tip values agree with
 the formulas to round-off, whatever the element count; the linear formulation keeps the
 static problem linear (no foreshortening of the tip)."""
 
+import equinox as eqx
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
+from loops import A as CRANK
+from loops import coupler_point, four_bar
 from mbs_models import RIGID, G, pendulum
 from scipy.optimize import brentq
 
 import jflex
 from jflex import mbs
-from jflex.mbs import assemble
+from jflex.mbs import assemble, constraints
 
 L, RHO, A, IY, IZ, E = 2.0, 1000.0, 1e-3, 1e-7, 2.5e-7, 1e11
 
@@ -71,9 +76,11 @@ def test_torsion_spring_pendulum_equilibrium_and_rest():
     run from it stays there."""
     m, l, k, rest = 1.2, 0.7, 15.0, 1.0
     model = pendulum(mass=m, length=l, stiffness=k, rest=rest)
-    exact = brentq(lambda x: k * (x - rest) + m * G * l * np.sin(x), 0.0, rest)
-    q, qd = jflex.static_equilibrium(model, 0.0)
-    assert float(q[0]) == pytest.approx(exact, abs=1e-12)
+    exact = brentq(lambda x: k * (x - rest) + m * G * l * np.sin(x), 0.0, rest, xtol=1e-15)
+    q, qd = jflex.static_equilibrium(model, 0.0, rtol=1e-10, atol=1e-12)
+    # Newton stops once its correction is below atol + rtol |q| = 7e-11 rad; the error left
+    # is that times its contraction rate (observed 2e-12); brentq's own is below 1e-15
+    assert float(q[0]) == pytest.approx(exact, abs=7e-11)
     sol = jflex.simulate(model, 1.0, y0=(q, qd), ts=np.linspace(0, 1.0, 5), solver=RIGID)
     np.testing.assert_allclose(sol.q[:, 0], exact, atol=1e-10)
 
@@ -86,6 +93,70 @@ def test_nothing_holds_the_coordinate():
     )
     with pytest.raises(
         jflex.SimulationError,
-        match="(?s)did not converge.*maximum number of steps.*held by a joint",
+        match="(?s)did not converge.*singular.*held by a joint",
     ):
         jflex.static_equilibrium(model, 0.0)
+
+
+K_CRANK, REST_CRANK = 4.0, 1.6
+
+
+def _four_bar_energy(theta1):
+    """Potential energy of the loaded four-bar (unit bar masses, base massless) in closed
+    form: the crank spring and the bars' weights, with the loop closed by coupler_point."""
+    b_pin, c_pin, _ = coupler_point(theta1)
+    heights = 0.5 * CRANK * np.sin(theta1) + 0.5 * (b_pin[1] + c_pin[1]) + 0.5 * c_pin[1]
+    return 0.5 * K_CRANK * (theta1 - REST_CRANK) ** 2 + G * heights
+
+
+def _loaded_four_bar():
+    return four_bar(omega=0.0, g=G, stiffness=K_CRANK, rest=REST_CRANK)
+
+
+def test_closed_loop_equilibrium_minimises_the_closed_form_energy():
+    """The loop is closed (C = 0) and the crank angle makes dV/dtheta1 = 0 for the closed-
+    form potential energy: the cut joint's reaction solved with q, from a start that is
+    0.01 rad off the loop. dV by central differences with step 1e-5 (truncation ~1e-10 of
+    V'' ~ 5 N m); brentq to 1e-14: the equilibrium to ~1e-10 rad; Newton's tolerance
+    1e-9 |q| adds ~1e-9."""
+    model = _loaded_four_bar()
+    dV = lambda x: (_four_bar_energy(x + 1e-5) - _four_bar_energy(x - 1e-5)) / 2e-5
+    exact = brentq(dV, 1.0, 2.5, xtol=1e-14)
+    q, _ = jflex.static_equilibrium(model, 0.0)
+    assert np.max(np.abs(np.asarray(constraints.constraint_residual(model, q, 0.0)))) < 1e-12
+    assert float(q[0]) == pytest.approx(exact, abs=1e-8)
+    assert float(q[2]) == pytest.approx(coupler_point(exact)[2], abs=1e-8)
+
+
+def _with_crank_stiffness(model, k):
+    return eqx.tree_at(lambda m: m.joints[1].stiffness, model, jnp.reshape(k, (1,)))
+
+
+def test_closed_loop_equilibrium_gradient_matches_central_differences():
+    """d theta1 / d k of the four-bar's equilibrium through the implicit-function theorem,
+    forward and reverse mode, against central differences of the solve (step 1e-4 of k = 4:
+    truncation ~1e-9 relative, Newton's tolerance 1e-12 adds ~1e-8)."""
+    model = _loaded_four_bar()
+    crank = lambda k: jflex.static_equilibrium(
+        _with_crank_stiffness(model, k), 0.0, rtol=1e-12, atol=1e-14
+    )[0][0]
+    h = 1e-4
+    fd = (float(crank(K_CRANK + h)) - float(crank(K_CRANK - h))) / (2 * h)
+    assert abs(fd) > 1e-3  # the spring moves the equilibrium
+    k = jnp.asarray(K_CRANK)
+    assert float(jax.grad(crank)(k)) == pytest.approx(fd, rel=1e-5)
+    assert float(jax.jacfwd(crank)(k)) == pytest.approx(fd, rel=1e-5)
+
+
+def test_cantilever_sag_gradient_in_the_modulus():
+    """The linear cantilever's sag is proportional to 1/E: dw/dE = -w/E exactly."""
+    model = cantilever(1.5)
+    E0 = model.body("beam").beam.sections[0].E
+
+    def sag(E):
+        m = eqx.tree_at(lambda m_: m_.bodies[0].beam.sections[0].E, model, E)
+        q, _ = jflex.static_equilibrium(m, 0.0)
+        return assemble.marker_pose(m, q, 0.0, "beam.tip")[0][2]
+
+    w = float(sag(E0))
+    assert float(jax.grad(sag)(E0)) == pytest.approx(-w / float(E0), rel=1e-8)

@@ -13,7 +13,7 @@ import pytest
 
 import jflex
 from jflex.solvers import generalized_alpha as ga
-from jflex.solvers import sparsity
+from jflex.solvers import newton, sparsity
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "mbs"))
 from mbs_models import beam_pendulum  # noqa: E402
@@ -34,10 +34,10 @@ def _step_jacobians(model, coloring, seed=0, scale=1e-2, h=1e-2):
     @jax.jit
     def both(x):
         F0 = F(x)
-        column = lambda k, J: ga._grouped_columns(F, x, F0, J, k, jnp.asarray(True), coloring)[1]
+        column = lambda k, J: newton.grouped_columns(F, x, F0, J, k, jnp.asarray(True), coloring)[1]
         J = jax.lax.fori_loop(0, coloring.n_colors, column, jnp.zeros((n + m, n + m)))
         if coloring.border_rows.size:
-            J = ga._border_rows(F, x, J, coloring)
+            J = newton.border_rows(F, x, J, coloring)
         return J, jax.jacfwd(F)(x)
 
     return both(x)

@@ -1,0 +1,153 @@
+"""Newton's method with a reused iteration matrix, built by forward differences one
+column (or one group of columns) per residual evaluation: the solver of every implicit
+step of :mod:`jflex.solvers.generalized_alpha` and of :func:`jflex.static_equilibrium`.
+
+The compiled loop holds one copy of the residual, whatever N, which keeps compile time
+small; Newton itself runs on values (no gradients): callers differentiate the root by the
+implicit-function theorem."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from . import sparsity
+
+
+def fd_steps(x):
+    """Forward-difference steps of the iteration matrix, relative to |x|. A generalized-
+    alpha step residual is nearly linear in x (q depends on q_ddot only through beta h^2),
+    so truncation is negligible even for this large a step, while the round-off of the
+    constraint rows, amplified by their 1/(beta h^2) scaling, shrinks with it: the columns
+    are accurate to ~1e-7 relative at h = 1e-2 (tested), ample for a matrix that Newton
+    reuses while stale (for a static residual, nonlinear in x, the stale matrix only slows
+    the contraction, which refreshes it)."""
+    return 1e-5 * (1.0 + jnp.abs(x))
+
+
+def newton(
+    F: Callable[[Float[Array, " N"]], Float[Array, " N"]],
+    x0: Float[Array, " N"],
+    J0inv: Float[Array, "N N"],
+    *,
+    atol,
+    rtol,
+    max_steps: int,
+    active=True,
+    coloring: sparsity.Coloring | None = None,
+    stop_by_rate: bool = True,
+):
+    """Solve F(x) = 0 from x0 by Newton with the iteration matrix J0inv reused
+    while it contracts well (refreshed otherwise). Returns (x, Jinv, converged,
+    residual evaluations, non-finite start: not converged and the residual at x0 was NaN
+    or infinite); with `active` False, (x0, J0inv, True, 0, False) without iterating.
+
+    Every iteration evaluates the residual once, at one point: the Newton iterate, or,
+    while the matrix is refreshed, the iterate moved along one coordinate (one column of
+    a forward-difference Jacobian per iteration). The compiled loop thus holds a single
+    copy of the residual, which keeps compile time small; a refresh costs N + 1
+    evaluations, and Newton reuses the matrix over many steps. Newton stops once its
+    correction is below ``atol + rtol |x|`` (elementwise), or once the linear contraction
+    of the last two corrections says the error left is (`stop_by_rate`; otherwise the
+    last correction itself, leaving an error of about its size times the contraction
+    rate), or after `max_steps` updates.
+    J0inv full of NaN: build the matrix first. `coloring`: build it from grouped
+    differences (:mod:`jflex.solvers.sparsity`) instead of one column per evaluation."""
+    N = x0.shape[0]
+    eye = jnp.eye(N, dtype=x0.dtype)
+    n_build = N if coloring is None else coloring.n_colors
+
+    def cond(c):
+        return (~c["done"]) & (c["k"] < max_steps)
+
+    def body(c):
+        x, col = c["x"], c["col"]
+        building = col >= 0
+        ci = jnp.maximum(col, 0)
+        if coloring is None:
+            step = fd_steps(x)[ci]
+            Fp = F(x + jnp.where(building, step, 0.0) * eye[ci])
+            J = jnp.where(building, c["J"].at[:, ci].set((Fp - c["F0"]) / step), c["J"])
+        else:
+            Fp, J = grouped_columns(F, x, c["F0"], c["J"], ci, building, coloring)
+        finished = building & (col == n_build - 1)
+        start = (~building) & c["refresh"]
+        if coloring is not None and coloring.border_rows.size:
+            J = jax.lax.cond(finished, lambda: border_rows(F, x, J, coloring), lambda: J)
+        Jinv = jax.lax.cond(finished, lambda: jnp.linalg.inv(J), lambda: c["Jinv"])
+        # a Newton update: with F at the iterate (kept while the columns were built)
+        update = finished | ~(building | c["refresh"])
+        dx = Jinv @ jnp.where(finished, c["F0"], Fp)
+        x_new = x - dx
+        size = jnp.max(jnp.abs(dx) / (atol + rtol * jnp.abs(x_new)))
+        # converged: the correction is below the tolerance, or, contracting linearly at
+        # the rate of the last two corrections (same matrix), the error it leaves is
+        rate = size / c["size_prev"]
+        left = size * rate / jnp.where(rate < 1.0, 1.0 - rate, 1.0)
+        by_rate = stop_by_rate & jnp.isfinite(c["size_prev"]) & (rate < 1.0) & (left < 1.0)
+        done = update & ((size < 1.0) | by_rate | ~jnp.isfinite(size))
+        # a stale matrix that contracts slowly (or diverges) is refreshed
+        refresh = jnp.where(update, (size > 0.25 * c["size_prev"]) & ~done, c["refresh"] & ~start)
+        return dict(
+            x=jnp.where(update, x_new, x),
+            Jinv=Jinv,
+            J=J,
+            F0=jnp.where(start, Fp, c["F0"]),
+            col=jnp.where(start, 0, jnp.where(building & ~finished, col + 1, -1)),
+            k=c["k"] + update.astype(c["k"].dtype),
+            evals=c["evals"] + 1,
+            size_prev=jnp.where(start, jnp.inf, jnp.where(update, size, c["size_prev"])),
+            done=done,
+            refresh=refresh,
+            # the residual at the start x0 (the first evaluation) is NaN or infinite: the
+            # model itself is, at this step's time and predicted state
+            bad_start=jnp.where(c["evals"] == 0, ~jnp.all(jnp.isfinite(Fp)), c["bad_start"]),
+        )
+
+    init = dict(
+        x=x0,
+        Jinv=J0inv,
+        J=jnp.zeros((N, N), dtype=x0.dtype),
+        F0=jnp.zeros(N, dtype=x0.dtype),
+        col=jnp.asarray(-1),
+        k=jnp.asarray(0),
+        evals=jnp.asarray(0),
+        size_prev=jnp.asarray(jnp.inf, dtype=x0.dtype),
+        done=~jnp.asarray(active),
+        refresh=~jnp.all(jnp.isfinite(J0inv)),
+        bad_start=jnp.asarray(False),
+    )
+    out = jax.lax.while_loop(cond, body, init)
+    x = out["x"]
+    ok = out["done"] & jnp.all(jnp.isfinite(x))
+    return x, out["Jinv"], ok, out["evals"], out["bad_start"] & ~ok
+
+
+def grouped_columns(F, x, F0, J, color, building, coloring):
+    """One grouped difference (:mod:`jflex.solvers.sparsity`): the residual at x moved
+    along every column of `color` at once, and J with those columns filled in (each on
+    the rows it can reach: all rows for a border column, its own and the neighbouring
+    nodes of its body for an interior one). Returns (F there, J)."""
+    colors = jnp.asarray(coloring.colors)
+    body, node = jnp.asarray(coloring.body), jnp.asarray(coloring.node)
+    steps = fd_steps(x)
+    mine = colors == color
+    Fp = F(x + jnp.where(building & mine, steps, 0.0))
+    reach = (body[None, :] < 0) | (
+        (body[:, None] == body[None, :]) & (jnp.abs(node[:, None] - node[None, :]) <= 1)
+    )
+    cols = jnp.where(reach, (Fp - F0)[:, None] / steps[None, :], 0.0)
+    return Fp, jnp.where(building & mine[None, :], cols, J)
+
+
+def border_rows(F, x, J, coloring):
+    """J with its border rows (:mod:`jflex.solvers.sparsity`) replaced by the exact rows
+    of dF/dx at x, from vector-Jacobian products."""
+    rows = np.asarray(coloring.border_rows)
+    _, vjp = jax.vjp(F, x)
+    E = jnp.eye(x.shape[0], dtype=x.dtype)[rows]
+    return J.at[rows].set(jax.vmap(lambda e: vjp(e)[0])(E))
