@@ -158,16 +158,20 @@ def accelerations(model: Model, q, qd, t) -> Float[Array, " n"]:
     return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(M), Q)
 
 
+def generalized_momentum(model: Model, q, qd, t) -> Float[Array, " n"]:
+    """``p = dT/dq_dot = sum_b J_b^T M_b v_b`` (n,) without forming a mass matrix: the body
+    momenta (:meth:`jflex.mbs.AbstractBody.momentum`) mapped by the transposed velocity
+    map (affine in q_dot, so its vjp is J_b^T)."""
+    t = jnp.asarray(t, dtype=q.dtype)
+    v, transpose = jax.vjp(lambda qd_: body_velocities(model, q, qd_, t), qd)
+    poses = body_poses(model, q, t)
+    mom = [b.momentum(A, vb, qf) for b, (R, A, qf), vb in zip(model.bodies, poses, v)]
+    return transpose(mom)[0]
+
+
 def generalized_momentum_bias(model: Model, q, t) -> Float[Array, " n"]:
     """``sum J_b^T M_b j_b``: the generalized momentum at q_dot = 0 (prescribed motion)."""
-    zero = jnp.zeros_like(q)
-    v = body_velocities(model, q, zero, t)
-    J = jax.jacfwd(lambda qd_: body_velocities(model, q, qd_, t))(zero)
-    poses = body_poses(model, q, t)
-    p = jnp.zeros(model.n_coords)
-    for b, (R, A, qf), vb, Jb in zip(model.bodies, poses, v, J):
-        p = p + Jb.T @ (b.mass_matrix(A, qf) @ vb)
-    return p
+    return generalized_momentum(model, q, jnp.zeros_like(q), t)
 
 
 def mass_matrix(model: Model, q, t) -> Float[Array, "n n"]:

@@ -12,6 +12,7 @@ import abc
 from collections.abc import Mapping
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
@@ -93,6 +94,15 @@ class AbstractBody(eqx.Module):
     def mass_matrix(self, A: Float[Array, "3 3"], q_f: Float[Array, " nf"]) -> Float[Array, "n n"]:
         """Body mass matrix (6 + nf, 6 + nf) in ``[R_dot, omega, q_f_dot]``."""
         return ffr.mass_matrix(A, self.inertia(q_f))
+
+    def momentum(
+        self, A: Float[Array, "3 3"], v: Float[Array, " n"], q_f: Float[Array, " nf"]
+    ) -> Float[Array, " n"]:
+        """Body momentum ``M_b v`` (6 + nf,) of the quasi-velocity v, without forming M_b:
+        :meth:`dynamic_force` is affine in v_dot, so one jvp along v_dot = v gives it."""
+        zero = jnp.zeros_like(v)
+        force = lambda v_dot: self.dynamic_force(A, v, v_dot, q_f, jnp.zeros(3, dtype=v.dtype))
+        return jax.jvp(force, (zero,), (v,))[1]
 
     def kinetic_energy(
         self, A: Float[Array, "3 3"], v: Float[Array, " n"], q_f: Float[Array, " nf"]

@@ -265,14 +265,21 @@ def cut_joint_frames(model: Model, q, t) -> Float[Array, "k 3 3"]:
 
 
 def momentum_jump(model: Model, y: Float[Array, " 2n"], tk) -> Float[Array, " 2n"]:
-    """Velocity after an impulsive rate jump of a driver at tk (generalized momentum kept)."""
+    """Velocity after an impulsive rate jump of a driver at tk (generalized momentum kept).
+
+    p(q, q_dot, t) is affine in q_dot, ``M* q_dot + b(t)``: one batched evaluation of
+    :func:`jflex.mbs.assemble.generalized_momentum` at the unit velocities, at zero (M*'s
+    columns) and at q_dot on both sides of tk gives M* and the jump b(tk-) - b(tk+) that
+    M* (q_dot+ - q_dot-) balances; then a closed loop's velocity constraint is restored."""
     n = model.n_coords
     q, qd = y[:n], y[n:]
     eps = 1e-9
-    dp = assemble.generalized_momentum_bias(model, q, tk + eps) - (
-        assemble.generalized_momentum_bias(model, q, tk - eps)
-    )
-    M = assemble.mass_matrix(model, q, tk)
-    dqd = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(M), dp)
-    qd = project_velocity(model, q, qd - dqd, tk + eps, M)
+    tk = jnp.reshape(jnp.asarray(tk, dtype=q.dtype), ())
+    W = jnp.concatenate([jnp.eye(n, dtype=q.dtype), jnp.zeros((1, n)), qd[None], qd[None]])
+    T = jnp.concatenate([jnp.full(n + 1, tk), jnp.stack([tk - eps, tk + eps])])
+    P = jax.vmap(lambda w, t_: assemble.generalized_momentum(model, q, w, t_))(W, T)
+    M = P[:n] - P[n : n + 1]  # rows p(e_i) - p(0) = M* e_i (M* symmetric)
+    M = 0.5 * (M + M.T)
+    dqd = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(M), P[n + 1] - P[n + 2])
+    qd = project_velocity(model, q, qd + dqd, tk + eps, M)
     return jnp.concatenate([q, qd])

@@ -169,6 +169,26 @@ def testmomentum_jump_conserves_generalized_momentum():
         assert abs(float(y[1] - qd[0])) > 0.1 * OMEGA  # a real velocity jump
 
 
+def test_flexible_momentum_and_its_jump_match_the_kinetic_energy():
+    """The matrix-free generalized momentum (body momenta by a jvp of the d'Alembert force,
+    mapped by the transposed velocity map) equals dT/dqd of the dense mass-matrix route on
+    the spatial manipulator (2 beam elements, two driven joints) at a random state, to
+    round-off; and its rate jump at t = 2 s keeps it (to the 1e-9 s offset of the
+    driver's two sides, as above)."""
+    model = jflex.examples.spatial_manipulator(n_elements=2)
+    rng = np.random.default_rng(3)
+    n = model.n_coords
+    q, qd = jnp.asarray(0.01 * rng.normal(size=n)), jnp.asarray(rng.normal(size=n))
+    p = eqx.filter_jit(assemble.generalized_momentum)(model, q, qd, 1.3)
+    np.testing.assert_allclose(p, _momentum(model, q, qd, 1.3), rtol=1e-11, atol=1e-11)
+    t_jump = model.rate_jump_times()[0]
+    y = eqx.filter_jit(momentum_jump)(model, jnp.concatenate([q, qd]), t_jump)
+    p0 = _momentum(model, q, qd, t_jump - 1e-9)
+    p1 = _momentum(model, q, y[n:], t_jump + 1e-9)
+    np.testing.assert_allclose(p1, p0, rtol=1e-7, atol=1e-7 * float(jnp.max(jnp.abs(p0))))
+    assert float(jnp.max(jnp.abs(y[n:] - qd))) > 0.1  # a real velocity jump
+
+
 def test_simulate_restarts_with_momentum_kept():
     """End to end: just before (1e-7 s) and at the jump, saved states have the same
     generalized momentum (to O(1e-7) from the motion in between), and the rate did jump."""
