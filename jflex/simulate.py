@@ -6,8 +6,8 @@ from __future__ import annotations
 import math
 import numbers
 import os
+from typing import TYPE_CHECKING
 
-import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -18,6 +18,9 @@ from .mbs import constraints
 from .mbs.model import Model
 from .solution import Solution
 from .solvers.integrator import AbstractIntegrator, Mode, check_mode
+
+if TYPE_CHECKING:
+    import diffrax
 from .solvers.registry import check_solver, default_solver
 
 

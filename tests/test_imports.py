@@ -322,3 +322,15 @@ def test_a_type_checking_import_is_no_cycle(tmp_path):
     files["fem/shape.py"] = "import typing\nif typing.TYPE_CHECKING:\n    from .beam import Beam\n"
     g = _package(tmp_path, files)
     assert ("jflex.fem.beam", False) in g["jflex.fem.shape"] and cycles(g) == []
+
+
+def test_import_jflex_leaves_the_heavy_optional_libraries_for_later():
+    """`import jflex` (every process, the CLI's too) does not import diffrax, optimistix,
+    matplotlib or meshio: the runs, studies and outputs that need them import them."""
+    import subprocess
+    import sys
+
+    heavy = ("diffrax", "optimistix", "matplotlib", "meshio")
+    code = f"import sys, jflex; print(' '.join(m for m in {heavy!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == []

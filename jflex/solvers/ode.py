@@ -10,14 +10,18 @@ reports false divergence (extra steps, step-size collapse, wrong checkpointed gr
 from __future__ import annotations
 
 import abc
+from typing import TYPE_CHECKING
 
-import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 
-from . import diffrax_route
 from ._checks import check_int, check_real
 from .integrator import AbstractIntegrator, Integration, check_mode
+
+if TYPE_CHECKING:
+    import diffrax
+
+# diffrax (~0.4 s to import) is imported where a run first needs it, not by `import jflex`
 
 # the implicit route's Newton Jacobian is a jacfwd of the vector field over its 2n states,
 # whose working set grows with the cube of the state count: measured peak 2.7 GB at 480
@@ -26,12 +30,12 @@ from .integrator import AbstractIntegrator, Integration, check_mode
 IMPLICIT_JACOBIAN_BYTES_PER_STATE_CUBED = 14.4
 
 _IMPLICIT = {
-    "kvaerno5": diffrax.Kvaerno5,
-    "kvaerno4": diffrax.Kvaerno4,
-    "kvaerno3": diffrax.Kvaerno3,
-    "implicit_euler": diffrax.ImplicitEuler,
+    "kvaerno5": "Kvaerno5",
+    "kvaerno4": "Kvaerno4",
+    "kvaerno3": "Kvaerno3",
+    "implicit_euler": "ImplicitEuler",
 }
-_EXPLICIT = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
+_EXPLICIT = {"tsit5": "Tsit5", "dopri5": "Dopri5", "dopri8": "Dopri8"}
 
 
 class Baumgarte(eqx.Module):
@@ -76,6 +80,8 @@ class AbstractODESolver(AbstractIntegrator):
     def diffrax_solver(self) -> diffrax.AbstractSolver: ...
 
     def controller(self) -> diffrax.AbstractStepSizeController:
+        import diffrax
+
         return diffrax.PIDController(rtol=self.rtol, atol=self.atol, pcoeff=0.3, icoeff=0.4)
 
     def step_budget(self, t0, t1, ts, jumps, open_tree, max_steps) -> int:
@@ -98,6 +104,10 @@ class AbstractODESolver(AbstractIntegrator):
     ) -> Integration:
         """See :meth:`AbstractIntegrator.integrate`; `adjoint` (a diffrax adjoint) overrides
         the reverse mode's; `progress`: diffrax's tqdm bar."""
+        import diffrax
+
+        from . import diffrax_route
+
         check_mode(type(self).__name__, mode)
         if adjoint is not None and mode != "reverse":
             raise ValueError(
@@ -152,8 +162,10 @@ class Implicit(AbstractODESolver):
         check_real(self, "kappa", high=1.0)
 
     def diffrax_solver(self):
+        import diffrax
+
         root = diffrax.VeryChord(rtol=self.rtol, atol=self.atol, kappa=self.kappa)
-        return _IMPLICIT[self.method](root_finder=root)
+        return getattr(diffrax, _IMPLICIT[self.method])(root_finder=root)
 
     def memory(self, n, m, max_steps, mode="reverse"):
         """Newton's Jacobian over the 2n states (cubic in the state count)."""
@@ -188,7 +200,9 @@ class Explicit(AbstractODESolver):
         _check_tolerances(self)
 
     def diffrax_solver(self):
-        return _EXPLICIT[self.method]()
+        import diffrax
+
+        return getattr(diffrax, _EXPLICIT[self.method])()
 
     def memory(self, n, m, max_steps, mode="reverse"):
         """None beside the saved trajectory."""

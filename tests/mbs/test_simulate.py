@@ -99,7 +99,9 @@ def test_bad_arguments_raise_naming_the_argument(kw, match, monkeypatch):
     def reached(*a, **k):
         raise AssertionError("the integrator was reached")
 
-    monkeypatch.setattr(jflex.solvers.diffrax_route, "_integrate", reached)
+    monkeypatch.setattr(
+        importlib.import_module("jflex.solvers.diffrax_route"), "_integrate", reached
+    )
     monkeypatch.setattr(jflex.solvers.generalized_alpha, "_integrate_jit", reached)
     kw = dict(kw)
     t1 = kw.pop("t1", 1.0)

@@ -4,6 +4,7 @@ integrator; options an integrator cannot honour raise; generalized-alpha's progr
 
 from __future__ import annotations
 
+import importlib
 import inspect
 
 import diffrax
@@ -152,7 +153,9 @@ def test_options_an_integrator_cannot_honour_raise(solver, kw, match, monkeypatc
     def reached(*a, **k):
         raise AssertionError("the integrator was reached")
 
-    monkeypatch.setattr(jflex.solvers.diffrax_route, "_integrate", reached)
+    monkeypatch.setattr(
+        importlib.import_module("jflex.solvers.diffrax_route"), "_integrate", reached
+    )
     monkeypatch.setattr(jflex.solvers.generalized_alpha, "_integrate_jit", reached)
     with pytest.raises(ValueError, match=match):
         jflex.simulate(pendulum(), 0.1, solver=solver, **kw)
