@@ -203,21 +203,33 @@ def _joint_mask(model: Model) -> np.ndarray:
     return mask
 
 
+def _linearized(model, q, t):
+    """(C, C_q, C_t) at (q, t) from one batched evaluation: jacfwd of C in (q, t) with C
+    itself as the primal (one copy of the constraint residual in the program)."""
+    t = jnp.asarray(t, dtype=q.dtype)
+    f = lambda q_, t_: (lambda c: (c, c))(constraint_residual(model, q_, t_))
+    (Cq, Ct), C = jax.jacfwd(f, argnums=(0, 1), has_aux=True)(q, t)
+    return C, Cq, Ct
+
+
 @eqx.filter_jit
 def _assemble(model, q, qd, t, iterations):
     # only the joint coordinates move: the beams stay as given (a loop that closes only by
     # deforming a beam is not assemblable)
     mask = jnp.asarray(_joint_mask(model))
 
-    def newton(_, q):
-        C = constraint_residual(model, q, t)
-        return q - mask * (jnp.linalg.pinv(constraint_jacobian(model, q, t) * mask[None, :]) @ C)
+    def newton(k, c):
+        # iteration `iterations` only linearizes at the result (one residual copy)
+        q = c[0]
+        C, Cq, Ct = _linearized(model, q, t)
+        step = mask * (jnp.linalg.pinv(Cq * mask[None, :]) @ C)
+        return jnp.where(k < iterations, q - step, q), C, Cq, Ct
 
-    q = jax.lax.fori_loop(0, iterations, newton, q)
-    Cq = constraint_jacobian(model, q, t) * mask[None, :]
-    qd = qd - mask * (jnp.linalg.pinv(Cq) @ constraint_velocity(model, q, qd, t))
-    C, Cd = constraint_residual(model, q, t), constraint_velocity(model, q, qd, t)
-    return q, qd, C, Cd, constraint_jacobian(model, q, t)
+    m = model.n_constraints
+    init = (q, jnp.zeros(m), jnp.zeros((m, q.size)), jnp.zeros(m))
+    q, C, Cq, Ct = jax.lax.fori_loop(0, iterations + 1, newton, init)
+    qd = qd - mask * (jnp.linalg.pinv(Cq * mask[None, :]) @ (Cq @ qd + Ct))
+    return q, qd, C, Cq @ qd + Ct, Cq
 
 
 def project_velocity(model: Model, q, qd, t, M=None):
