@@ -15,6 +15,8 @@ transverse deflection over 0-20 s) and the ratios of the issue's targets:
   against a converged jflex run (10 elements, dt / 4: the discretisation error), against
   Exudyn's ``SolveDynamic`` (ANCF cable) for each of --exudyn-configs (elements:steps):
   the issue's 8:4000 and the cheapest one at least as accurate as jflex (matched accuracy);
+- the same run with many elements (--fifty elements:steps, default 50:2000) against
+  Exudyn's ANCF cable with as many elements and the given steps (issue 17 goal 2);
 - a --batch ``jax.vmap`` over the final hub rate: time per variant against Exudyn's run;
   with --sharded also split over one XLA CPU device per core (``jflex.studies.sharded_map``
   with ``--xla_force_host_platform_device_count`` set to the core count: off by default, as
@@ -301,7 +303,12 @@ def main(argv=None):
         "--skip",
         nargs="*",
         default=[],
-        help="parts to skip: modeling exudyn run batch grad manipulator",
+        help="parts to skip: modeling exudyn run fifty batch grad manipulator",
+    )
+    p.add_argument(
+        "--fifty",
+        default="50:2000",
+        help="the many-element comparison as elements:Exudyn steps (jflex: --solver, --dt)",
     )
     p.add_argument("--json", type=Path)
     p.add_argument(
@@ -422,6 +429,47 @@ def main(argv=None):
                 )
 
     save()
+    if "fifty" not in a.skip:
+        # issue 17 goal 2: the same 20 s at many elements, jflex against Exudyn's ANCF
+        n50, steps50 = (int(x) for x in a.fifty.split(":"))
+        model50 = jflex.examples.spin_up_beam(n_elements=n50)
+        f50 = jax.jit(lambda prm: tip_history(model50, prm, ts, solver))
+        v50, first50, _ = timed(f50, params)
+        w50, c50 = median_times(f50, params, repeats=a.repeats)
+        err50 = float(np.max(np.abs(np.asarray(v50) - v_ref)))
+        R["fifty"] = dict(
+            elements=n50, wall=w50, cpu=c50, first_call=first50, max_err=err50, steps=steps50
+        )
+        print(
+            f"\njflex spin-up, {n50} elements, {label}: run {w50:.3f} s (cpu {c50:.3f} s), "
+            f"first call {first50:.1f} s; max |error| {err50:.2e} m"
+        )
+        try:
+            from exudyn_models import settings_text, spin_up, spinup_settings
+        except ImportError:
+            print("  Exudyn is not installed (pip install -e '.[bench]'): no comparison")
+        else:
+            ws, cs = [], []
+            for _ in range(max(1, a.repeats)):
+                c = time.process_time()
+                t, vx, _, _, w = spin_up(n_elements=n50, n_steps=steps50)
+                ws.append(w)
+                cs.append(time.process_time() - c)
+            ex_err = float(np.max(np.abs(np.interp(t_ref, t, vx) - v_ref)))
+            R["fifty"]["exudyn"] = dict(
+                wall=statistics.median(ws), cpu=statistics.median(cs), max_err=ex_err
+            )
+            R.setdefault("exudyn_settings", {})[f"spin-up {n50} el."] = spinup_settings(n50)
+            print(
+                f"Exudyn ANCF cable {n50} elements, {steps50} steps "
+                f"({settings_text(spinup_settings(n50))}): solve {statistics.median(ws):.3f} s "
+                f"(cpu {statistics.median(cs):.3f} s); max |error| {ex_err:.2e} m\n"
+                f"  ratio jflex run / Exudyn solve ({n50} el.): "
+                f"{w50 / statistics.median(ws):.3f} wall, {c50 / statistics.median(cs):.3f} cpu "
+                "(target <= 0.5)"
+            )
+
+    save()
     if "batch" not in a.skip:
         omegas = jnp.linspace(5.0, 7.0, a.batch)
         fb = jax.jit(jax.vmap(lambda w: tip_history(model, {**params, "omega_s": w}, ts, solver)))
@@ -475,7 +523,7 @@ def main(argv=None):
                 for how, w in runs if ex else ():
                     print(
                         f"  ratio per variant ({how}) / Exudyn solve ({name}): "
-                        f"{w / a.batch / ex['wall']:.4f} (target <= 0.05)"
+                        f"{w / a.batch / ex['wall']:.4f} (target <= 0.25)"
                     )
 
     save()
@@ -507,7 +555,7 @@ def main(argv=None):
             print(
                 f"\njax.{mode} of the trajectory loss w.r.t. (E, rho, I, omega_s): {gw:.3f} s "
                 f"(cpu {gc:.3f}) vs forward {lw:.3f} s (cpu {lc:.3f}): ratio {gw / lw:.2f} "
-                f"(target <= 5); dloss/dlog p = {np.asarray(g)}"
+                f"(target <= 4); dloss/dlog p = {np.asarray(g)}"
             )
 
     save()

@@ -106,7 +106,7 @@ def main():
             (
                 f"One run ({R['elements']} el., {solver}) vs Exudyn, "
                 f"ANCF {e['elements']} el., {e['steps']} steps",
-                "<= 0.5x",
+                "<= 0.5x (issue 6)",
                 cmp(e),
             )
         )
@@ -115,7 +115,7 @@ def main():
                 (
                     f"... vs Exudyn at matched accuracy (cheapest run at least as accurate: "
                     f"{em['elements']} el., {em['steps']} steps)",
-                    "<= 0.5x",
+                    "<= 0.5x (issue 17 goal 3)",
                     cmp(em),
                 )
             )
@@ -133,14 +133,27 @@ def main():
                 ),
             )
         )
+    f50 = R.get("fifty")
+    if isinstance(f50, dict) and isinstance(f50.get("exudyn"), dict):
+        x = f50["exudyn"]
+        rows.append(
+            (
+                f"{f50['elements']}-element spin-up, 20 s ({R['solver']}) vs Exudyn ANCF "
+                f"{f50['elements']} el., {f50['steps']} steps",
+                "<= 0.5x (issue 17 goal 2)",
+                f"{f50['wall']:.3f} s vs {x['wall']:.3f} s: {f50['wall'] / x['wall']:.3f}x wall, "
+                f"{f50['cpu'] / x['cpu']:.3f}x cpu (max err {f50['max_err']:.1e} m vs "
+                f"{x['max_err']:.1e} m)",
+            )
+        )
     if isinstance(R.get("batch"), dict) and "exudyn_run" in R:
         b = R["batch"]
         size = round(b["wall"] / b["per_variant"])
         em = R.get("exudyn_matched")
         rows.append(
             (
-                f"vmap batch ({size} variants), per variant",
-                "<= 0.05x Exudyn",
+                f"vmap batch ({size} variants), per variant, vs one Exudyn run",
+                "<= 0.25x (issue 17 goal 5)",
                 f"{1e3 * b['per_variant']:.1f} ms: {b['per_variant'] / R['exudyn_run']['wall']:.4f}x"
                 + (f" ({b['per_variant'] / em['wall']:.4f}x matched)" if em else ""),
             )
@@ -150,7 +163,7 @@ def main():
             rows.append(
                 (
                     f"... sharded over {bs['devices']} CPU devices (one per core), per variant",
-                    "<= 0.05x Exudyn",
+                    "<= 0.25x (issue 17 goal 5)",
                     f"{1e3 * bs['per_variant']:.1f} ms: "
                     f"{bs['per_variant'] / R['exudyn_run']['wall']:.4f}x"
                     + (f" ({bs['per_variant'] / em['wall']:.4f}x matched)" if em else ""),
@@ -163,7 +176,7 @@ def main():
                 rows.append(
                     (
                         f"jax.{mode} (4 parameters) vs forward",
-                        "<= 5x",
+                        "<= 4x (issue 17 goal 5)",
                         f"{g[mode]['wall']:.3f} s vs {g['loss_wall']:.3f} s: "
                         f"{g[mode]['ratio']:.2f}x",
                     )
@@ -201,6 +214,7 @@ def main():
     parts = {
         "modeling": "modeling time vs element count and the second process",
         "jflex_run": "jflex run",
+        "fifty": "many-element run",
         "exudyn_run": "Exudyn run",
         "batch": "vmap batch",
         "grad": "jax.grad",
@@ -223,7 +237,7 @@ def main():
         f"equinox {_version('equinox')}, exudyn {_version('exudyn')}, numpy {_version('numpy')}",
         f"- Medians of {R['repeats']} runs after the first (compiling) call.",
         "",
-        "## Issue 6 targets",
+        "## Targets (issues 6 and 17)",
         "",
         "| target | goal | measured |",
         "|---|---|---|",
