@@ -1,5 +1,6 @@
 """Numerics: the integrator interface (:class:`AbstractIntegrator`), ODE integrators
-(diffrax), the generalized-alpha DAE integrator, and static equilibrium (optimistix)."""
+(diffrax), the generalized-alpha DAE integrator, the Newton's method it shares with static
+equilibrium (`newton`), and static equilibrium."""
 
 from .generalized_alpha import GeneralizedAlpha as GeneralizedAlpha
 from .integrator import MODES as MODES
