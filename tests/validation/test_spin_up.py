@@ -3,21 +3,28 @@
 The FFR beam with the foreshortening term is a second-order approximation of the exact
 beam, so it is expected to sit a little above the reference peak (design.md Sec. 8 measured
 0.36 % with a prototype); the tolerances below are the issue's: peak within 0.5 %, RMSE over
-0-20 s below 1 % of the peak.
+0-20 s below 1 % of the peak. The cases run on the examples' default integrator, as
+`jflex run` does (generalized-alpha, h 0.01 s; issue 17: where a default changes, the
+validation runs on the new one); the Kvaerno5 route is checked against its own earlier
+trajectory below.
 """
 
 import numpy as np
 import pytest
 
 import jflex
+from jflex.runner.settings import example_step, make_solver
 
 pytestmark = pytest.mark.slow
 
 
-def _run(example, **params):
+def _run(example, solver=None, **params):
+    """The example's outputs over 0-20 s with `solver` (default: the example's own)."""
     ex = jflex.examples.get_example(example)
+    if solver is None:
+        solver = make_solver(ex.solver, step=example_step(ex, ex.solver))
     model = ex.build(**params)
-    sol = jflex.simulate(model, 20.0, ts=np.linspace(0.0, 20.0, 2001))
+    sol = jflex.simulate(model, 20.0, ts=np.linspace(0.0, 20.0, 2001), solver=solver)
     return {k: np.asarray(v) for k, v in ex.outputs(sol).items()}
 
 
@@ -39,57 +46,32 @@ def test_flexible_nonlinear_matches_reference(flexible_runs, reference):
     assert out["tip_axial"].min() == pytest.approx(ref["tip_axial"].min(), rel=0.02)
 
 
-# tip_transverse [m] at t = 2, 5, 6.76, 10, 15, 20 s computed by the code before the beam's
-# body terms were summed element by element (jflex.fem.structured; before: sums over the
-# mass points with the dense point Jacobian). Same physics, same integrator settings.
-BEFORE_STRUCTURED = {
-    1: [
-        -0.1022632238487101,
-        -0.4688010969830477,
-        -0.5725318229626722,
-        -0.3513473508654055,
-        -0.001399208195380639,
-        0.001714979627395219,
-    ],
-    2: [
-        -0.10236840817364931,
-        -0.46932986795961434,
-        -0.5756348324335189,
-        -0.36204091987562137,
-        0.0012092985434438452,
-        0.0011959565816065634,
-    ],
-    5: [
-        -0.102380304146748,
-        -0.46935476459211634,
-        -0.5758794877190412,
-        -0.3637461057020235,
-        0.0016680889502600068,
-        0.00047106597647180695,
-    ],
-    10: [
-        -0.1023806287081019,
-        -0.4693553921883555,
-        -0.5758859130234321,
-        -0.3637992398345949,
-        0.0016830223921940962,
-        0.0004449672247193437,
-    ],
-}
+# tip_transverse [m] of 5 elements at t = 2, 5, 6.76, 10, 15, 20 s computed by the code
+# before the beam's body terms were summed element by element (jflex.fem.structured; before:
+# sums over the mass points with the dense point Jacobian). Same physics, same integrator
+# settings (Kvaerno5).
+BEFORE_STRUCTURED = [
+    -0.102380304146748,
+    -0.46935476459211634,
+    -0.5758794877190412,
+    -0.3637461057020235,
+    0.0016680889502600068,
+    0.00047106597647180695,
+]
 
 
-def test_trajectories_unchanged_by_structured_body_terms(flexible_runs):
-    """The body terms agree with the old ones to 1e-14 (tests/fem/test_beam_structured.py).
-    The adaptive step-size controller amplifies round-off: the step sizes follow error
-    estimates that are small differences, and with 1 element one step decision flipped (352
-    steps instead of 356). Measured at these times: at most 3.7e-8 m (1 element), 8.5e-10 m
-    (10 elements), 3e-11 m (2 and 5); over the whole history at most 1.8e-7 m, below the
-    step tolerance (rtol 1e-6 of ~0.57 m). 1e-7 m bounds it."""
+def test_trajectories_unchanged_by_structured_body_terms():
+    """Kvaerno5 (rtol 1e-6, jflex.simulate's default for beams), 5 elements: the body terms
+    agree with the old ones to 1e-14 (tests/fem/test_beam_structured.py). The adaptive
+    step-size controller amplifies round-off: the step sizes follow error estimates that
+    are small differences, and with 1 element one step decision flipped (352 steps instead
+    of 356). Measured at these times: at most 3.7e-8 m (1 element), 8.5e-10 m (10
+    elements), 3e-11 m (2 and 5); over the whole history at most 1.8e-7 m, below the step
+    tolerance (rtol 1e-6 of ~0.57 m). 1e-7 m bounds it. (One element count: the others ran
+    the same code and cost a Kvaerno5 compilation and run each.)"""
     idx = [200, 500, 676, 1000, 1500, 2000]
-    for n, before in BEFORE_STRUCTURED.items():
-        np.testing.assert_allclose(
-            flexible_runs[n]["tip_transverse"][idx], before, rtol=0, atol=1e-7, err_msg=str(n)
-        )
+    out = _run("spin-up", jflex.solvers.Implicit(), n_elements=5)
+    np.testing.assert_allclose(out["tip_transverse"][idx], BEFORE_STRUCTURED, rtol=0, atol=1e-7)
 
 
 def test_flexible_converges_with_elements(flexible_runs, reference):
@@ -128,7 +110,6 @@ def test_stiff_both_formulations(reference):
 
 
 def test_flexible_linear_fails_at_about_4s():
-    model = jflex.examples.spin_up_beam(formulation="linear", n_elements=5)
     with pytest.raises(jflex.SimulationError, match=r"at t = 4\.\d+ s.*stiffening") as err:
-        jflex.simulate(model, 20.0)
+        _run("spin-up", formulation="linear", n_elements=5)
     assert "nonlinear" in str(err.value)
