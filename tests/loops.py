@@ -47,8 +47,8 @@ def four_bar(
     stiffness=0.0,
     rest=0.0,
 ):
-    """Free (unforced, no gravity) crank-rocker four-bar, started at crank angle theta1 and
-    rate omega. Tree: pivot "A" (crank), pin "B" (coupler), pivot "D" (rocker); the loop
+    """Crank-rocker four-bar (by default free: unforced, no gravity), started at crank
+    angle theta1 and rate omega. Tree: pivot "A" (crank), pin "B" (coupler), pivot "D" (rocker); the loop
     closes at "C" with a point-on-line along z (the planar revolute). The initial coupler
     angle is off by 0.01 rad so the start must be assembled. `closing="revolute"` closes
     with a 3D revolute instead (redundant in a planar loop); `offset` [m] shifts the

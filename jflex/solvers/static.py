@@ -18,9 +18,9 @@ from .newton import newton
 
 def _forces_at_rest(y, model, t):
     """Residual of equilibrium at rest, y = (q (n,), lambda (m,)) -> (n + m,): the
-    generalized force ``Q*(q, 0, t) + C_q^T lambda`` [N, N m] and the cut joints'
-    ``C(q, t)``: the time loop's residual at q_dot = q_ddot = 0 (no mass matrix, no
-    solve)."""
+    generalized force ``Q*(q, 0, t) - C_q^T lambda`` [N, N m] (the sign of the equations of
+    motion, ``M q_ddot + C_q^T lambda = Q``) and the cut joints' ``C(q, t)``: the time
+    loop's residual at q_dot = q_ddot = 0 (no mass matrix, no solve)."""
     n = model.n_coords
     q, lam = y[:n], y[n:]
     zero = jnp.zeros_like(q)
@@ -28,14 +28,17 @@ def _forces_at_rest(y, model, t):
     if model.n_constraints == 0:
         return force
     C, vjp = jax.vjp(lambda q_: constraints.constraint_residual(model, q_, t), q)
-    return jnp.concatenate([force + vjp(lam)[0], C])
+    return jnp.concatenate([force - vjp(lam)[0], C])
 
 
 @eqx.filter_custom_jvp
 def _root(model, t, y0, *, atol, rtol, max_steps):
     """(y, converged): Newton from y0 on values (no gradients), the matrix built by
     forward differences in the loop (one residual copy in the program)."""
-    model, t, y0 = jax.lax.stop_gradient((model, t, y0))
+    # values only (Newton runs without gradients); functions in the model pass unchanged
+    model, t, y0 = jax.tree.map(
+        lambda x: jax.lax.stop_gradient(x) if eqx.is_inexact_array(x) else x, (model, t, y0)
+    )
     nan = jnp.full((y0.size, y0.size), jnp.nan, dtype=y0.dtype)
     y, _, ok, _, _ = newton(
         lambda y_: _forces_at_rest(y_, model, t),
@@ -57,6 +60,8 @@ def _root_jvp(primals, tangents, *, atol, rtol, max_steps):
     y, ok = _root(model, t, y0, atol=atol, rtol=rtol, max_steps=max_steps)
     J = jax.jacfwd(lambda y_: _forces_at_rest(y_, model, t))(y)
     _, dF = eqx.filter_jvp(lambda m_, t_: _forces_at_rest(y, m_, t_), (model, t), (dmodel, dt))
+    if dF is None:  # no tangent reaches the residual (e.g. only the guess y0 has one)
+        return (y, ok), (jnp.zeros_like(y), None)
     return (y, ok), (-jnp.linalg.solve(J, dF), None)
 
 
@@ -91,6 +96,8 @@ def static_equilibrium(
     zero = jnp.zeros_like(q0)
     y0 = jnp.concatenate([q0, jnp.zeros(model.n_constraints, dtype=q0.dtype)])
     tt = jnp.asarray(t, dtype=float)
+    if y0.size == 0:  # nothing free: the state is the equilibrium
+        return q0, zero
     y, ok = _solve(model, tt, y0, float(atol), float(rtol), int(max_steps))
     q = y[: model.n_coords]
     try:

@@ -160,3 +160,26 @@ def test_cantilever_sag_gradient_in_the_modulus():
 
     w = float(sag(E0))
     assert float(jax.grad(sag)(E0)) == pytest.approx(-w / float(E0), rel=1e-8)
+
+
+def test_model_with_plain_functions_and_a_guess_tangent():
+    """A lambda actuator (a plain function in the model) passes through the solve: the
+    torsion pendulum under a constant torque tau, k (q - rest) + m g l sin q = tau; and
+    the equilibrium does not depend on the guess (a tangent on it gives 0)."""
+    m, l, k, rest, tau = 1.2, 0.7, 15.0, 1.0, 0.8
+    bob = mbs.RigidBody("bob", m, com=(0.0, -l, 0.0))
+    pin = mbs.Revolute(
+        "pin",
+        "ground",
+        "bob",
+        axis=(0.0, 0.0, 1.0),
+        stiffness=k,
+        rest=rest,
+        actuator=lambda t, q, qd: tau,
+    )
+    model = jflex.Model([bob], [pin], gravity=(0.0, -G, 0.0))
+    exact = brentq(lambda x: k * (x - rest) + m * G * l * np.sin(x) - tau, 0.0, 2.0, xtol=1e-15)
+    q, _ = jflex.static_equilibrium(model, 0.0, rtol=1e-12, atol=1e-14)
+    assert float(q[0]) == pytest.approx(exact, abs=1e-11)
+    guess = lambda g: jflex.static_equilibrium(model, 0.0, jnp.reshape(g, (1,)))[0][0]
+    assert float(jax.jacfwd(guess)(jnp.asarray(0.5))) == 0.0
