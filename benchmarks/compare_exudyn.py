@@ -275,6 +275,20 @@ def exudyn_manipulator_jobs(configs):
     return rows
 
 
+def exudyn_spin_up_timed(n_elements, steps, repeats, t_ref, v_ref):
+    """Exudyn's ANCF spin-up `repeats` times: (wall times, cpu times, max |error| against
+    the reference tip deflection v_ref at t_ref)."""
+    from exudyn_models import spin_up
+
+    ws, cs = [], []
+    for _ in range(max(1, repeats)):
+        c = time.process_time()
+        t, vx, _, _, w = spin_up(n_elements=n_elements, n_steps=steps)
+        ws.append(w)
+        cs.append(time.process_time() - c)
+    return ws, cs, float(np.max(np.abs(np.interp(t_ref, t, vx) - v_ref)))
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -382,7 +396,7 @@ def main(argv=None):
             f"approximation against the exact beam)"
         )
     if "exudyn" not in a.skip:
-        from exudyn_models import settings_text, spin_up, spinup_settings
+        from exudyn_models import settings_text, spinup_settings
 
         R["exudyn_runs"] = []
         R.setdefault("exudyn_settings", {})
@@ -392,13 +406,7 @@ def main(argv=None):
             print(f"  spin-up {ne} el.: {settings_text(spinup_settings(ne))}")
         for cfg in a.exudyn_configs:
             ne, steps = (int(x) for x in cfg.split(":"))
-            ws, cs = [], []
-            for _ in range(max(1, a.repeats)):
-                c = time.process_time()
-                t, vx, _, _, w = spin_up(n_elements=ne, n_steps=steps)
-                ws.append(w)
-                cs.append(time.process_time() - c)
-            ex_err = float(np.max(np.abs(np.interp(t_ref, t, vx) - v_ref)))
+            ws, cs, ex_err = exudyn_spin_up_timed(ne, steps, a.repeats, t_ref, v_ref)
             R["exudyn_runs"].append(
                 dict(
                     elements=ne,
@@ -445,17 +453,11 @@ def main(argv=None):
             f"first call {first50:.1f} s; max |error| {err50:.2e} m"
         )
         try:
-            from exudyn_models import settings_text, spin_up, spinup_settings
+            from exudyn_models import settings_text, spinup_settings
         except ImportError:
             print("  Exudyn is not installed (pip install -e '.[bench]'): no comparison")
         else:
-            ws, cs = [], []
-            for _ in range(max(1, a.repeats)):
-                c = time.process_time()
-                t, vx, _, _, w = spin_up(n_elements=n50, n_steps=steps50)
-                ws.append(w)
-                cs.append(time.process_time() - c)
-            ex_err = float(np.max(np.abs(np.interp(t_ref, t, vx) - v_ref)))
+            ws, cs, ex_err = exudyn_spin_up_timed(n50, steps50, a.repeats, t_ref, v_ref)
             R["fifty"]["exudyn"] = dict(
                 wall=statistics.median(ws), cpu=statistics.median(cs), max_err=ex_err
             )
