@@ -88,7 +88,8 @@ class GeneralizedAlpha(AbstractIntegrator):
       two steps (True) or from the last step's.
     - `derivative_solve`: how reverse mode solves with the transposed Jacobian at each
       step's root: "refined" (default: Newton's iteration matrix refined by a few residual
-      vjps to 1e-10) or "exact" (the exact Jacobian by ``jax.jacfwd``: N jvps a step).
+      vjps to 1e-10) or "exact" (the exact transposed Jacobian, built from N residual
+      vjps a step).
       Forward mode always uses the exact one.
     - `checkpoints`: reverse mode: how many step states the checkpointed loop keeps (more
       recompute fewer steps and take more memory). None: enough for every step within
@@ -289,6 +290,7 @@ def _kinematics(method: GeneralizedAlpha, qdd, state, h):
     return q, qd, a
 
 
+@eqx.filter_jit
 def _residual(x, p, method: GeneralizedAlpha):
     """Scaled step residual [M q'' + C_q^T lambda - Q; C / (beta h^2)] at x = (q'', lambda).
 
@@ -341,8 +343,12 @@ def _newton(x0, J0inv, p, method, active=True, coloring=None):
 # found and carries that derivative: forward mode (the plain loop) as a custom JVP, reverse
 # mode (the checkpointed loop) as a custom VJP, p_bar = -(dF/dp)^T J^-T x_bar. The
 # transposed solve refines Newton's iteration matrix Jinv (a few matrix-vector products
-# and residual vjps a step) instead of building the exact Jacobian (N jvps a step), to
-# 1e-10 relative: the same gradient to round-off for less work.
+# and residual vjps a step) instead of building the exact Jacobian (N vjps a step), to
+# 1e-10 relative: the same gradient to round-off for less work. One loop applies that
+# vjp for the refinements, the fallback's columns and the parameters' cotangents, so the
+# backward pass compiles one copy of the residual's transpose (jax.grad of the
+# slider-crank over 40 ms: 43.7 s -> 18.9 s of tracing, 65.5 s -> 43.6 s of XLA; the
+# residual is traced once, under eqx.filter_jit, and reused by every transformation).
 # Because the root enters as a value, the backward pass never repeats Newton (see
 # `integrate`: each step's root is solved one loop iteration ahead).
 
@@ -381,13 +387,10 @@ def _implicit_vjp_fwd(perturbed, p_method, x, Jinv):
 def _implicit_vjp_bwd(res, x_bar, perturbed, p_method, x, Jinv):
     diff, static = eqx.partition(p_method, perturbed)
     # one linearisation of the residual at the root serves the transposed solve (x part)
-    # and the parameters' cotangents (d part)
+    # and the parameters' cotangents (d part), applied in one loop (one compiled copy)
     _, vjp = jax.vjp(lambda x_, d: _residual(x_, *eqx.combine(d, static)), x, diff)
-    exact_JT = lambda: jax.jacfwd(lambda x_: _residual(x_, *p_method))(x).T
-    w = _refined_solve(lambda w_: vjp(w_)[0], Jinv.T, x_bar, exact_JT, p_method[1])
-    # no cotangent (a masked step, whose point may be anything): none from it, not 0 * inf
-    some = jnp.any(x_bar != 0)
-    return jax.tree.map(lambda g: jnp.where(some, -g, 0.0), vjp(w)[1])
+    _, p_bar, _ = _transposed_solve(vjp, Jinv.T, x_bar, diff, p_method[1])
+    return jax.tree.map(lambda g: -g, p_bar)
 
 
 def _implicit(x, Jinv, p, method, mode):
@@ -401,47 +404,65 @@ def _implicit(x, Jinv, p, method, mode):
 
 
 # the solves of the derivatives: refined until the correction is below _REFINE_RTOL |w|
-# (max norms); the exact Jacobian after _REFINE_MAX_STEPS corrections without that
+# (max norms); the exact matrix after _REFINE_MAX_STEPS corrections without that
 _REFINE_RTOL = 1e-10
 _REFINE_MAX_STEPS = 12
+_REFINE, _BUILD, _FINAL, _DONE = 0, 1, 2, 3
 
 
-def _refined_solve(apply_A, P, b, exact_A, method: GeneralizedAlpha):
-    """w with A w = b, where `apply_A(w)` = A w (here a residual vjp: A = J^T) and `P` ~
-    A^-1 comes from Newton's iteration matrix at the root (possibly stale).
+def _transposed_solve(vjp, P, b, like, method: GeneralizedAlpha):
+    """(w, p_bar, applications): w with J^T w = b and p_bar = (dF/dp)^T w, where
+    ``vjp(v) = (J^T v, (dF/dp)^T v)`` is the residual's vjp at the root (p_bar has the
+    structure of `like`) and `P` ~ J^-T comes from Newton's iteration matrix at the root
+    (possibly stale); `applications` counts the vjps.
 
-    Iterative refinement, w <- w + P (b - A w), contracts at Newton's own rate (I - P A has
-    the spectrum of Newton's iteration matrix I - Jinv J, transposed or not), which Newton
+    Iterative refinement, w <- w + P (b - J^T w), contracts at Newton's own rate (I - P J^T
+    has the spectrum of Newton's iteration matrix I - Jinv J, transposed), which Newton
     keeps below 0.25 by refreshing the matrix (and after `newton_max_age` steps): a few vjps
-    (up to six at 1e-10 on the spin-up beam) replace the exact N x N Jacobian (N jvps). If
-    the corrections do not fall below `_REFINE_RTOL` |w| within `_REFINE_MAX_STEPS`, or P
-    is missing (NaN), the exact matrix `exact_A()` is solved instead (always with
-    `method.derivative_solve` "exact"). b = 0 gives w = 0 without a solve (refined)."""
-    if method.derivative_solve == "exact":
-        return jnp.linalg.solve(exact_A(), b)
-
-    def small(dw, w):
-        return jnp.max(jnp.abs(dw)) <= _REFINE_RTOL * jnp.max(jnp.abs(w))
-
-    def cond(c):
-        return (~c[1]) & (c[2] < _REFINE_MAX_STEPS)
+    (up to six at 1e-10 on the spin-up beam) instead of the N x N matrix. If the corrections
+    do not fall below `_REFINE_RTOL` |w| within `_REFINE_MAX_STEPS`, or P is missing (NaN),
+    or `method.derivative_solve` is "exact", J^T is built column by column (J^T e_k, N
+    vjps) and solved. One loop applies the vjp once an iteration (refinement, a column, or
+    the final p_bar), so the compiled program holds one copy of it. b = 0 gives w = 0 and
+    p_bar = 0 without a vjp (a masked step, whose point may be anything)."""
+    N = b.shape[0]
+    usable = jnp.all(jnp.isfinite(P)) & (method.derivative_solve != "exact")
+    zero = ~jnp.any(b != 0)
+    P = jnp.where(usable, P, 0.0)
+    phase0 = jnp.where(zero, _DONE, jnp.where(usable, _REFINE, _BUILD))
+    p_bar0 = jax.tree.map(jnp.zeros_like, like)
+    carry0 = (P @ b, jnp.zeros((N, N), b.dtype), jnp.asarray(0), phase0, p_bar0, jnp.asarray(0))
 
     def body(c):
-        w, _, k = c
-        w_new = w + P @ (b - apply_A(w))
-        return w_new, small(w_new - w, w_new) | ~jnp.all(jnp.isfinite(w_new)), k + 1
+        w, A, k, phase, p_bar, count = c
+        build = phase == _BUILD
+        v = jnp.where(build, (jnp.arange(N) == k).astype(b.dtype), w)
+        Av, pv = vjp(v)
+        # refinement
+        w_ref = w + P @ (b - Av)
+        finite = jnp.all(jnp.isfinite(w_ref))
+        small = jnp.max(jnp.abs(w_ref - w)) <= _REFINE_RTOL * jnp.max(jnp.abs(w_ref))
+        refined = small & finite
+        give_up = ~finite | (k + 1 >= _REFINE_MAX_STEPS)
+        # a column of J^T; after the last one, the solve (a loop of at most one pass, not
+        # a lax.cond: under jax.vmap a cond evaluates both branches for every member)
+        A = jnp.where(build, A.at[:, k].set(Av), A)
+        built = build & (k + 1 == N)
+        solve = lambda s: (jnp.linalg.solve(A, b), jnp.asarray(False))
+        w_exact = jax.lax.while_loop(lambda s: s[1], solve, (w, built))[0]
+        refine = phase == _REFINE
+        w = jnp.where(refine, w_ref, jnp.where(built, w_exact, w))
+        phase = jnp.select(
+            [refine & refined, refine & give_up, built, phase == _FINAL],
+            [_FINAL, _BUILD, _FINAL, _DONE],
+            phase,
+        )
+        k = jnp.where((phase == _BUILD) & ~build, 0, k + 1)
+        p_bar = jax.tree.map(lambda a, g: jnp.where(c[3] == _FINAL, g, a), p_bar, pv)
+        return w, A, k, phase, p_bar, count + 1
 
-    usable = jnp.all(jnp.isfinite(P))
-    zero = ~jnp.any(b != 0)  # (a step without cotangent, e.g. a masked one): w = 0
-    w0 = jnp.where(usable, P, 0.0) @ b
-    w, stop, _ = jax.lax.while_loop(cond, body, (w0, ~usable | zero, jnp.asarray(0)))
-    w = jnp.where(zero, 0.0, w)
-    good = (usable & stop & jnp.all(jnp.isfinite(w))) | zero
-    # the fallback as a loop of at most one pass, not a lax.cond: under jax.vmap (batched
-    # gradients) a cond evaluates both branches for every member, a loop only runs when
-    # some member needs it
-    fallback = lambda c: (jnp.linalg.solve(exact_A(), b), jnp.asarray(False))
-    return jax.lax.while_loop(lambda c: c[1], fallback, (w, ~good))[0]
+    w, _, _, _, p_bar, count = jax.lax.while_loop(lambda c: c[3] != _DONE, body, carry0)
+    return w, p_bar, count
 
 
 @eqx.filter_jit

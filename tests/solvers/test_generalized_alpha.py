@@ -174,35 +174,50 @@ def test_newton_start_and_matrix_age_change_results_only_within_tolerance():
         GA(newton_max_age=0)
 
 
-def test_refined_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one():
-    """The reverse-mode solve J^T w = b from Newton's stale iteration matrix: refined to
-    1e-10 relative (the stopping tolerance; measured 3e-12) when the matrix contracts,
-    the exact Jacobian when it does not (a matrix of the wrong sign diverges) or is
-    missing (NaN, before Newton built one)."""
+def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one():
+    """The reverse-mode solve J^T w = b from Newton's stale iteration matrix, and the
+    parameter cotangent (dF/dp)^T w from the same vjp: refined to 1e-10 relative (the
+    stopping tolerance; measured 3e-12) when the matrix contracts, in fewer vjps than the
+    exact matrix's N; J^T built from N vjps and solved when the matrix does not contract
+    (the wrong sign: it diverges, and after the 12 refinements the columns are built) or
+    is missing (NaN, before Newton built one), or with derivative_solve "exact"; w = 0
+    and no vjp for b = 0."""
     from jflex.solvers import generalized_alpha as ga
 
     rng = np.random.default_rng(3)
     N = 12
     J = jnp.asarray(np.eye(N) * 4.0 + rng.normal(size=(N, N)))
+    K = jnp.asarray(rng.normal(size=(N, 3)))  # dF/dp for three parameters
     b = jnp.asarray(rng.normal(size=N))
     exact = np.linalg.solve(np.asarray(J).T, np.asarray(b))
-    JT = lambda w: J.T @ w
+    vjp = lambda v: (J.T @ v, {"p": K.T @ v})
+    like = {"p": jnp.zeros(3)}
     stale = jnp.linalg.inv(J + 0.02 * jnp.asarray(rng.normal(size=(N, N))))
-    # the stale matrix contracts: refinement alone (a fallback to the wrong "exact" matrix
-    # 2 J would spoil w); the matrix of the wrong sign diverges and NaN poisons w, so only
-    # the fallback to the exact J gives the accurate answers asserted below
-    for Jinv, exact_J in ((stale, 2.0 * J), (-stale, J), (stale * jnp.nan, J)):
-        solve = lambda Ji, Je: ga._refined_solve(JT, Ji.T, b, lambda: Je.T, GA())
-        w = jax.jit(solve)(Jinv, exact_J)
+    cases = {
+        "stale": (stale, GA(), None),
+        "wrong sign": (-stale, GA(), ga._REFINE_MAX_STEPS + N + 1),
+        "missing": (stale * jnp.nan, GA(), N + 1),
+        "exact": (stale, GA(derivative_solve="exact"), N + 1),
+    }
+    for name, (Jinv, method, applications) in cases.items():
+        solve = jax.jit(lambda Ji, bb, m=method: ga._transposed_solve(vjp, Ji.T, bb, like, m))
+        w, p_bar, count = solve(Jinv, b)
         err = np.max(np.abs(w - exact)) / np.max(np.abs(exact))
-        assert err < 1e-10
+        assert err < 1e-10, (name, err)
+        np.testing.assert_allclose(p_bar["p"], np.asarray(K).T @ exact, rtol=1e-9)
+        if applications is None:
+            assert 2 <= int(count) < N, (name, int(count))
+        else:
+            assert int(count) == applications, (name, int(count))
+        w0, p0, count0 = solve(Jinv, jnp.zeros(N))
+        assert int(count0) == 0 and not np.any(w0) and not np.any(p0["p"]), name
 
 
 def test_refined_derivative_solves_agree_with_the_exact_jacobian():
     """jax.grad (checkpointed loop) of the tip deflection of the flexible spin-up beam
     (2 elements, 150 steps) with respect to E, rho and the final hub rate, with the
     transposed solves refined from Newton's matrix (the default) and with the exact
-    jacfwd Jacobian, against jax.jacfwd (plain loop, exact Jacobian); and vmapped over two
+    transposed Jacobian (built from N vjps), against jax.jacfwd (plain loop, exact Jacobian); and vmapped over two
     parameter sets (batched refinement) against the unbatched gradients. All agree to 1e-9
     relative (the refinement stops at 1e-10 a step; measured at most 2.2e-15)."""
     model = jflex.examples.spin_up_beam(n_elements=2)
