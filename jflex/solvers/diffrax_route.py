@@ -8,6 +8,8 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import lineax as lx
+import optimistix as optx
 from jaxtyping import Array
 
 from .._cache import no_runtime_checks_in_trace
@@ -22,6 +24,63 @@ _DIFFRAX_TO_JFLEX = {
     "max_steps_rejected": RESULTS.step_size_collapsed,
     "nonfinite": RESULTS.non_finite,  # from _StopWhenNonFinite
 }
+
+try:  # the state of diffrax's chord iteration (private: without it, plain VeryChord)
+    from diffrax._root_finder._verychord import _VeryChordState
+except ImportError:  # pragma: no cover
+    _VeryChordState = None
+
+
+class DenseChord(optx.AbstractRootFinder):
+    """diffrax's VeryChord (the implicit Runge-Kutta stages' Newton, `chord`), except
+    that its iteration matrix is one ``jax.jacfwd`` of the stage relation, held as a
+    matrix and LU-factorised: the same matrix and the same iteration.
+
+    VeryChord's own matrix (lineax's closure-converted JacobianLinearOperator, linearised,
+    then materialised by the LU solver) traces the vector field's linearisation and then
+    its batched form at every Jacobian, and jax's debug information prints the
+    closure-converted function, whose text is the whole jaxpr of the vector field
+    (measured: tracing a 1-element Kvaerno5 run 18.8 s -> 5.7 s)."""
+
+    chord: diffrax.VeryChord
+
+    @property
+    def rtol(self):
+        return self.chord.rtol
+
+    @property
+    def atol(self):
+        return self.chord.atol
+
+    @property
+    def norm(self):
+        return self.chord.norm
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        if "init_state" in options or _VeryChordState is None or not eqx.is_array(y):
+            return self.chord.init(fn, y, args, options, f_struct, aux_struct, tags)
+        jac = lx.MatrixLinearOperator(jax.jacfwd(lambda y_: fn(y_, args)[0])(y))
+        factors = self.chord.linear_solver.init(jac, options={})
+        dynamic, static = eqx.partition(factors, eqx.is_array)
+        factors = eqx.combine(jax.lax.stop_gradient(dynamic), static)
+        return _VeryChordState(
+            linear_state=(jac, factors),
+            diff=jnp.full(y.shape, jnp.inf, y.dtype),
+            diffsize=jnp.array(jnp.inf, dtype=y.dtype),
+            diffsize_prev=jnp.array(1.0, dtype=y.dtype),
+            result=optx.RESULTS.successful,
+            step=jnp.array(0),
+        )
+
+    def step(self, fn, y, args, options, state, tags):
+        return self.chord.step(fn, y, args, options, state, tags)
+
+    def terminate(self, fn, y, args, options, state, tags):
+        return self.chord.terminate(fn, y, args, options, state, tags)
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return self.chord.postprocess(fn, y, aux, args, options, state, tags, result)
+
 
 # a rejected step of at most this fraction of its segment whose candidate state is NaN or
 # infinite ends the run as non_finite (see _StopWhenNonFinite)

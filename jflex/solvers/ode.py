@@ -164,7 +164,9 @@ class Implicit(AbstractODESolver):
     def diffrax_solver(self):
         import diffrax
 
-        root = diffrax.VeryChord(rtol=self.rtol, atol=self.atol, kappa=self.kappa)
+        from .diffrax_route import DenseChord
+
+        root = DenseChord(diffrax.VeryChord(rtol=self.rtol, atol=self.atol, kappa=self.kappa))
         return getattr(diffrax, _IMPLICIT[self.method])(root_finder=root)
 
     def memory(self, n, m, max_steps, mode="reverse"):

@@ -207,3 +207,39 @@ def test_generalized_alpha_progress(capsys):
 def test_the_interface_is_abstract():
     assert inspect.isabstract(AbstractIntegrator)
     assert AbstractIntegrator.__abstractmethods__ == {"integrate", "step_budget", "memory"}
+
+
+def test_the_implicit_routes_chord_builds_the_same_matrix_and_trajectory(monkeypatch):
+    """DenseChord (the implicit route's stage Newton) against diffrax's VeryChord: the
+    same iteration matrix (the Jacobian of the stage relation) to round-off, the same
+    chord step, and the same Kvaerno5 trajectory of the flexible spin-up beam to round-off
+    (measured identical to 1e-15 m: the matrix differs only by the order of its
+    arithmetic)."""
+    from jflex.solvers import diffrax_route
+
+    A = jnp.asarray([[3.0, 1.0, 0.0], [0.5, 4.0, 1.0], [0.0, 1.0, 5.0]])
+    fn = lambda y, a: (A @ y + a * jnp.sin(y) - 1.0, None)  # noqa: E731
+    y0, args = jnp.zeros(3), 0.3
+    chord = diffrax.VeryChord(rtol=1e-12, atol=1e-12)
+    dense = diffrax_route.DenseChord(chord)
+    st = dense.init(fn, y0, args, {}, None, None, frozenset())
+    jac = jax.jacfwd(lambda y: fn(y, args)[0])(y0)
+    np.testing.assert_allclose(st.linear_state[0].as_matrix(), jac, rtol=1e-14)
+    ref = chord.init(fn, y0, args, {}, None, None, frozenset())
+    np.testing.assert_allclose(ref.linear_state[0].as_matrix(), jac, rtol=1e-14)
+    # one chord step from each state: the same iterate
+    steps = [s.step(fn, y0, args, {}, x, frozenset())[0] for s, x in ((dense, st), (chord, ref))]
+    np.testing.assert_allclose(steps[0], steps[1], rtol=1e-14)
+    np.testing.assert_allclose(steps[0], -jnp.linalg.solve(jac, fn(y0, args)[0]), rtol=1e-14)
+
+    model = jflex.examples.spin_up_beam(n_elements=2)
+    solver = jflex.solvers.Implicit()
+    run = lambda: jflex.simulate(model, 0.5, n_save=6, solver=solver)  # noqa: E731
+    got = run()
+    used = []  # diffrax's own chord, traced anew (not the first run's compiled program)
+    monkeypatch.setattr(diffrax_route, "DenseChord", lambda c: used.append(c) or c)
+    jax.clear_caches()
+    want = run()
+    assert used and isinstance(used[0], diffrax.VeryChord)
+    np.testing.assert_allclose(got.q, want.q, rtol=0, atol=1e-12)
+    assert int(got.stats["num_steps"]) == int(want.stats["num_steps"])
