@@ -345,8 +345,9 @@ def _newton(x0, J0inv, p, method, active=True, coloring=None):
 # transposed solve refines Newton's iteration matrix Jinv (a few matrix-vector products
 # and residual vjps a step) instead of building the exact Jacobian (N vjps a step), to
 # 1e-10 relative: the same gradient to round-off for less work. One loop applies that
-# vjp for the refinements, the fallback's columns and the parameters' cotangents, so the
-# backward pass compiles one copy of the residual's transpose (jax.grad of the
+# vjp for the refinements and the fallback's columns, so the backward pass compiles two
+# copies of the residual's transpose (that loop's and the parameters' cotangents; before,
+# a jacfwd fallback added the residual's jvp) (jax.grad of the
 # slider-crank over 40 ms: 43.7 s -> 18.9 s of tracing, 65.5 s -> 43.6 s of XLA; the
 # residual is traced once, under eqx.filter_jit, and reused by every transformation).
 # Because the root enters as a value, the backward pass never repeats Newton (see
@@ -387,10 +388,12 @@ def _implicit_vjp_fwd(perturbed, p_method, x, Jinv):
 def _implicit_vjp_bwd(res, x_bar, perturbed, p_method, x, Jinv):
     diff, static = eqx.partition(p_method, perturbed)
     # one linearisation of the residual at the root serves the transposed solve (x part)
-    # and the parameters' cotangents (d part), applied in one loop (one compiled copy)
+    # and the parameters' cotangents (d part)
     _, vjp = jax.vjp(lambda x_, d: _residual(x_, *eqx.combine(d, static)), x, diff)
-    _, p_bar, _ = _transposed_solve(vjp, Jinv.T, x_bar, diff, p_method[1])
-    return jax.tree.map(lambda g: -g, p_bar)
+    w, _ = _transposed_solve(lambda v: vjp(v)[0], Jinv.T, x_bar, p_method[1])
+    # no cotangent (a masked step, whose point may be anything): none from it, not 0 * inf
+    some = jnp.any(x_bar != 0)
+    return jax.tree.map(lambda g: jnp.where(some, -g, 0.0), vjp(w)[1])
 
 
 def _implicit(x, Jinv, p, method, mode):
@@ -407,13 +410,12 @@ def _implicit(x, Jinv, p, method, mode):
 # (max norms); the exact matrix after _REFINE_MAX_STEPS corrections without that
 _REFINE_RTOL = 1e-10
 _REFINE_MAX_STEPS = 12
-_REFINE, _BUILD, _FINAL, _DONE = 0, 1, 2, 3
+_REFINE, _BUILD, _DONE = 0, 1, 2
 
 
-def _transposed_solve(vjp, P, b, like, method: GeneralizedAlpha):
-    """(w, p_bar, applications): w with J^T w = b and p_bar = (dF/dp)^T w, where
-    ``vjp(v) = (J^T v, (dF/dp)^T v)`` is the residual's vjp at the root (p_bar has the
-    structure of `like`) and `P` ~ J^-T comes from Newton's iteration matrix at the root
+def _transposed_solve(apply_JT, P, b, method: GeneralizedAlpha):
+    """(w, applications): w with J^T w = b, where ``apply_JT(v) = J^T v`` is a residual
+    vjp at the root and `P` ~ J^-T comes from Newton's iteration matrix at the root
     (possibly stale); `applications` counts the vjps.
 
     Iterative refinement, w <- w + P (b - J^T w), contracts at Newton's own rate (I - P J^T
@@ -422,27 +424,24 @@ def _transposed_solve(vjp, P, b, like, method: GeneralizedAlpha):
     (up to six at 1e-10 on the spin-up beam) instead of the N x N matrix. If the corrections
     do not fall below `_REFINE_RTOL` |w| within `_REFINE_MAX_STEPS`, or P is missing (NaN),
     or `method.derivative_solve` is "exact", J^T is built column by column (J^T e_k, N
-    vjps) and solved. One loop applies the vjp once an iteration (refinement, a column, or
-    the final p_bar), so the compiled program holds one copy of it. b = 0 gives w = 0 and
-    p_bar = 0 without a vjp (a masked step, whose point may be anything)."""
+    vjps) and solved. One loop applies the vjp once an iteration (a refinement or a
+    column), so the compiled program holds one copy of it. b = 0 gives w = 0 without a
+    vjp (a masked step, whose point may be anything)."""
     N = b.shape[0]
     usable = jnp.all(jnp.isfinite(P)) & (method.derivative_solve != "exact")
     zero = ~jnp.any(b != 0)
     P = jnp.where(usable, P, 0.0)
     phase0 = jnp.where(zero, _DONE, jnp.where(usable, _REFINE, _BUILD))
-    p_bar0 = jax.tree.map(jnp.zeros_like, like)
-    carry0 = (P @ b, jnp.zeros((N, N), b.dtype), jnp.asarray(0), phase0, p_bar0, jnp.asarray(0))
+    carry0 = (P @ b, jnp.zeros((N, N), b.dtype), jnp.asarray(0), phase0, jnp.asarray(0))
 
     def body(c):
-        w, A, k, phase, p_bar, count = c
+        w, A, k, phase, count = c
         build = phase == _BUILD
-        v = jnp.where(build, (jnp.arange(N) == k).astype(b.dtype), w)
-        Av, pv = vjp(v)
+        Av = apply_JT(jnp.where(build, (jnp.arange(N) == k).astype(b.dtype), w))
         # refinement
         w_ref = w + P @ (b - Av)
         finite = jnp.all(jnp.isfinite(w_ref))
         small = jnp.max(jnp.abs(w_ref - w)) <= _REFINE_RTOL * jnp.max(jnp.abs(w_ref))
-        refined = small & finite
         give_up = ~finite | (k + 1 >= _REFINE_MAX_STEPS)
         # a column of J^T; after the last one, the solve (a loop of at most one pass, not
         # a lax.cond: under jax.vmap a cond evaluates both branches for every member)
@@ -453,16 +452,13 @@ def _transposed_solve(vjp, P, b, like, method: GeneralizedAlpha):
         refine = phase == _REFINE
         w = jnp.where(refine, w_ref, jnp.where(built, w_exact, w))
         phase = jnp.select(
-            [refine & refined, refine & give_up, built, phase == _FINAL],
-            [_FINAL, _BUILD, _FINAL, _DONE],
-            phase,
+            [refine & small & finite, refine & give_up, built], [_DONE, _BUILD, _DONE], phase
         )
         k = jnp.where((phase == _BUILD) & ~build, 0, k + 1)
-        p_bar = jax.tree.map(lambda a, g: jnp.where(c[3] == _FINAL, g, a), p_bar, pv)
-        return w, A, k, phase, p_bar, count + 1
+        return w, A, k, phase, count + 1
 
-    w, _, _, _, p_bar, count = jax.lax.while_loop(lambda c: c[3] != _DONE, body, carry0)
-    return w, p_bar, count
+    w, _, _, _, count = jax.lax.while_loop(lambda c: c[3] != _DONE, body, carry0)
+    return w, count
 
 
 @eqx.filter_jit

@@ -175,42 +175,38 @@ def test_newton_start_and_matrix_age_change_results_only_within_tolerance():
 
 
 def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one():
-    """The reverse-mode solve J^T w = b from Newton's stale iteration matrix, and the
-    parameter cotangent (dF/dp)^T w from the same vjp: refined to 1e-10 relative (the
-    stopping tolerance; measured 3e-12) when the matrix contracts, in fewer vjps than the
-    exact matrix's N; J^T built from N vjps and solved when the matrix does not contract
-    (the wrong sign: it diverges, and after the 12 refinements the columns are built) or
-    is missing (NaN, before Newton built one), or with derivative_solve "exact"; w = 0
-    and no vjp for b = 0."""
+    """The reverse-mode solve J^T w = b from Newton's stale iteration matrix: refined to
+    1e-10 relative (the stopping tolerance; measured 3e-12) when the matrix contracts, in
+    fewer vjps than the exact matrix's N; J^T built from N vjps and solved when the matrix
+    does not contract (the wrong sign: it diverges, and after the 12 refinements the
+    columns are built) or is missing (NaN, before Newton built one), or with
+    derivative_solve "exact"; w = 0 and no vjp for b = 0."""
     from jflex.solvers import generalized_alpha as ga
 
     rng = np.random.default_rng(3)
     N = 12
     J = jnp.asarray(np.eye(N) * 4.0 + rng.normal(size=(N, N)))
-    K = jnp.asarray(rng.normal(size=(N, 3)))  # dF/dp for three parameters
     b = jnp.asarray(rng.normal(size=N))
     exact = np.linalg.solve(np.asarray(J).T, np.asarray(b))
-    vjp = lambda v: (J.T @ v, {"p": K.T @ v})
-    like = {"p": jnp.zeros(3)}
+    JT = lambda v: J.T @ v  # noqa: E731
     stale = jnp.linalg.inv(J + 0.02 * jnp.asarray(rng.normal(size=(N, N))))
     cases = {
         "stale": (stale, GA(), None),
-        "wrong sign": (-stale, GA(), ga._REFINE_MAX_STEPS + N + 1),
-        "missing": (stale * jnp.nan, GA(), N + 1),
-        "exact": (stale, GA(derivative_solve="exact"), N + 1),
+        "wrong sign": (-stale, GA(), ga._REFINE_MAX_STEPS + N),
+        "missing": (stale * jnp.nan, GA(), N),
+        "exact": (stale, GA(derivative_solve="exact"), N),
     }
     for name, (Jinv, method, applications) in cases.items():
-        solve = jax.jit(lambda Ji, bb, m=method: ga._transposed_solve(vjp, Ji.T, bb, like, m))
-        w, p_bar, count = solve(Jinv, b)
+        solve = jax.jit(lambda Ji, bb, m=method: ga._transposed_solve(JT, Ji.T, bb, m))
+        w, count = solve(Jinv, b)
         err = np.max(np.abs(w - exact)) / np.max(np.abs(exact))
         assert err < 1e-10, (name, err)
-        np.testing.assert_allclose(p_bar["p"], np.asarray(K).T @ exact, rtol=1e-9)
         if applications is None:
             assert 2 <= int(count) < N, (name, int(count))
         else:
             assert int(count) == applications, (name, int(count))
-        w0, p0, count0 = solve(Jinv, jnp.zeros(N))
-        assert int(count0) == 0 and not np.any(w0) and not np.any(p0["p"]), name
+        w0, count0 = solve(Jinv, jnp.zeros(N))
+        assert int(count0) == 0 and not np.any(w0), name
 
 
 def test_refined_derivative_solves_agree_with_the_exact_jacobian():
