@@ -40,7 +40,7 @@ class DenseChord(optx.AbstractRootFinder):
     then materialised by the LU solver) traces the vector field's linearisation and then
     its batched form at every Jacobian, and jax's debug information prints the
     closure-converted function, whose text is the whole jaxpr of the vector field
-    (measured: tracing a 1-element Kvaerno5 run 18.8 s -> 5.7 s)."""
+    (figures: benchmarks/bench_first_gradient.py)."""
 
     chord: diffrax.VeryChord
 

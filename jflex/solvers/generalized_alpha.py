@@ -345,11 +345,10 @@ def _newton(x0, J0inv, p, method, active=True, coloring=None):
 # transposed solve refines Newton's iteration matrix Jinv (a few matrix-vector products
 # and residual vjps a step) instead of building the exact Jacobian (N vjps a step), to
 # 1e-10 relative: the same gradient to round-off for less work. One loop applies that
-# vjp for the refinements and the fallback's columns, so the backward pass compiles two
-# copies of the residual's transpose (that loop's and the parameters' cotangents; before,
-# a jacfwd fallback added the residual's jvp) (jax.grad of the
-# slider-crank over 40 ms: 43.7 s -> 18.9 s of tracing, 65.5 s -> 43.6 s of XLA; the
-# residual is traced once, under eqx.filter_jit, and reused by every transformation).
+# vjp for the refinements and for the exact fallback's columns, so the backward step
+# compiles the residual's transpose twice (that loop's and the parameters' cotangents)
+# and no jvp of it; the residual is traced once, under eqx.filter_jit, and every
+# transformation reuses that trace (figures: benchmarks/bench_first_gradient.py).
 # Because the root enters as a value, the backward pass never repeats Newton (see
 # `integrate`: each step's root is solved one loop iteration ahead).
 
