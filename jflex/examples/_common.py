@@ -23,6 +23,12 @@ BEAM_DOCS = dict(
     youngs_modulus=("Pa", "Young's modulus E", "positive"),
     shear_modulus=("Pa", "shear modulus G", "positive"),
     n_elements=("", "number of beam elements", "count"),
+    frames=(
+        "",
+        "floating frames carrying the beam, each on its share of the elements (1: the "
+        "paper's FFR beam; more for large deflections)",
+        "count",
+    ),
     formulation=("", "'nonlinear' (foreshortening) or 'linear'"),
     rotary_inertia=("", "Rayleigh (True) or Euler-Bernoulli (False) beam"),
     damping_mass=(

@@ -47,6 +47,7 @@ def spatial_manipulator(
     t_beta=2.0,
     smoothing=0.0,
     n_elements=2,
+    frames=1,
     formulation="nonlinear",
     rotary_inertia=True,
     damping_mass=0.0,
@@ -77,7 +78,7 @@ def spatial_manipulator(
     beta = mbs.RateSteps((float(t_beta),), omega_beta, smoothing=float(smoothing))
     bodies = [
         mbs.RigidBody("hub", mass=0.0, markers={"rim": mbs.Frame((hub_radius, 0.0, 0.0))}),
-        mbs.FlexibleBody("beam", beam),
+        mbs.FlexibleBody("beam", beam, frames=frames),
         mbs.RigidBody("tip_mass", mass=tip_mass),
     ]
     joints = [

@@ -56,6 +56,13 @@ _DOCS = dict(
     torque_off=("s", "time at which the torque is switched off", "nonnegative"),
     crank_elements=("", "beam elements of the crank", "count"),
     rod_elements=("", "beam elements of the connecting rod", "count"),
+    crank_frames=("", "floating frames carrying the crank (1: the paper's FFR beam)", "count"),
+    rod_frames=(
+        "",
+        "floating frames carrying the connecting rod (1: the paper's pinned-pinned FFR beam; "
+        "more: clamped-free pieces from the pin)",
+        "count",
+    ),
     formulation=("", "'nonlinear' (foreshortening) or 'linear'"),
     rotary_inertia=("", "Rayleigh (True) or Euler-Bernoulli (False) beams"),
 )
@@ -77,6 +84,8 @@ def slider_crank(
     torque_off=0.7,
     crank_elements=1,
     rod_elements=2,
+    crank_frames=1,
+    rod_frames=1,
     formulation="nonlinear",
     rotary_inertia=True,
 ) -> mbs.Model:
@@ -84,14 +93,14 @@ def slider_crank(
 
     In the global XY plane: the crank (body "crank", a cantilever frame clamped to the
     pivot joint "pivot" at the origin) points along +X at t = 0, the connecting rod (body
-    "rod", pinned-pinned chord frame, revolute "pin" at the crank tip) continues along +X to
+    "rod", pinned-pinned chord frame or, with rod_frames > 1, cantilever frame; revolute "pin" at the crank tip) continues along +X to
     the slider at x = crank_length + rod_length. The massless slider is the point-on-line
     cut joint "slider": the rod's tip stays on the global X axis. The torque of eq. 4.2
     acts about +Z on the pivot. No gravity, no damping.
     """
     J = 2.0 * jnp.asarray(second_moment) if torsion_constant is None else torsion_constant
 
-    def link(name, length, modulus, n, reference, fractions):
+    def link(name, length, modulus, n, reference, fractions, frames):
         section = BeamSection(
             E=modulus,
             G=jnp.asarray(modulus) / (2.0 * (1.0 + jnp.asarray(poisson))),
@@ -109,16 +118,22 @@ def slider_crank(
             formulation=formulation,
             rotary_inertia=rotary_inertia,
         )
-        return mbs.FlexibleBody(name, beam, fractions=fractions)
+        return mbs.FlexibleBody(name, beam, fractions=fractions, frames=frames)
 
-    crank = link("crank", crank_length, crank_modulus, crank_elements, "clamped-free", None)
+    crank = link(
+        "crank", crank_length, crank_modulus, crank_elements, "clamped-free", None, crank_frames
+    )
+    # pieces are clamped to one another, so a rod of several frames takes the cantilever
+    # frame at the pin (its revolute carries the chord's rotation); the outputs are
+    # measured from the markers, the same for either frame
     rod = link(
         "rod",
         rod_length,
         rod_modulus,
         rod_elements,
-        "pinned-pinned",
+        "pinned-pinned" if rod_frames == 1 else "clamped-free",
         {"mid": 0.5},
+        rod_frames,
     )
     joints = [
         mbs.Revolute(

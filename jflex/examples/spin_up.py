@@ -37,6 +37,7 @@ def spin_up_beam(
     tip_mass=0.0,
     gravity=0.0,
     n_elements=5,
+    frames=1,
     formulation="nonlinear",
     rotary_inertia=True,
     damping_mass=0.0,
@@ -65,7 +66,7 @@ def spin_up_beam(
     )
     bodies = [
         mbs.RigidBody("hub", mass=0.0, markers={"rim": mbs.Frame((hub_radius, 0.0, 0.0))}),
-        mbs.FlexibleBody("beam", beam),
+        mbs.FlexibleBody("beam", beam, frames=frames),
     ]
     joints = [
         mbs.Revolute("hub", "ground", "hub", axis=(0, 0, 1), driver=mbs.SpinUp(omega_s, T_s)),

@@ -13,6 +13,7 @@ loop over elements is traced, so compile time does not grow with the element cou
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Literal
 
@@ -159,6 +160,45 @@ class Beam(eqx.Module):
         e = int(min(np.searchsorted(bounds, f, side="right") - 1, self.n_elements - 1))
         xi = (f - bounds[e]) / self.element_fractions[e]
         return e, float(min(max(xi, 0.0), 1.0))
+
+    def split(self, k: int) -> tuple["Beam", ...]:
+        """The beam cut into k consecutive pieces (static k, 1 <= k <= n_elements), each a
+        clamped-free beam of its share of the elements (as even as the count allows): the
+        sub-beams of a body carried by k floating frames (:class:`jflex.mbs.FlexibleBody`).
+
+        A piece keeps this beam's sections, formulation, quadrature and damping; its length
+        is its share of `length` (traced where `length` is). Stiffness matrices kept by
+        :meth:`with_stiffness` are not carried over (a piece builds its own)."""
+        n = self.n_elements
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= k <= n:
+            raise ValueError(
+                f"Beam: frames must be an integer from 1 to the {n} elements, got {k!r}"
+            )
+        if k > 1 and self.reference != "clamped-free":
+            raise ValueError(
+                f"Beam: a beam carried by {k} frames must be 'clamped-free' (each piece is "
+                f"clamped to the tip frame of the one before), got {self.reference!r}"
+            )
+        sizes = [n // k + (1 if i < n % k else 0) for i in range(k)]
+        bounds = np.concatenate([[0], np.cumsum(sizes)])
+        fr = np.asarray(self.element_fractions)
+        pieces = []
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            share = float(fr[a:b].sum())
+            piece = object.__new__(Beam)
+            for f in dataclasses.fields(Beam):
+                object.__setattr__(piece, f.name, getattr(self, f.name))
+            for name, value in (
+                ("length", self.length * share),
+                ("n_elements", int(b - a)),
+                ("section_of_element", self.section_of_element[a:b]),
+                ("element_fractions", tuple(float(x) for x in fr[a:b] / share)),
+                ("stiffness_matrix", None),
+                ("element_stiffness_matrices", None),
+            ):
+                object.__setattr__(piece, name, value)
+            pieces.append(piece)
+        return tuple(pieces)
 
     # ------------------------------------------------------------------ element data
     def element_lengths(self) -> Float[Array, " ne"]:

@@ -18,8 +18,9 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .._checks import check_value
-from ..fem import ffr, structured
+from ..fem import ffr
 from ..fem.beam import Beam
+from . import substructure
 from .marker import Frame
 
 
@@ -174,6 +175,12 @@ class AbstractBody(eqx.Module):
         depend on (to first order)."""
 
     @abc.abstractmethod
+    def frame_nodes(self) -> tuple[int, ...]:
+        """The nodes (static) whose coordinates move a floating frame inside the body, and so
+        couple with every coordinate beyond them (a beam carried by several frames: the
+        pieces' tips but the last); () for a body with one frame."""
+
+    @abc.abstractmethod
     def point_fraction(self, x: float | None) -> float:
         """The fraction of the length [-] (static) of the point at x [m] along the body
         (None: the tip), for :meth:`elastic_displacement`.
@@ -317,6 +324,9 @@ class RigidBody(AbstractBody):
     def marker_nodes(self, marker):
         return ()
 
+    def frame_nodes(self):
+        return ()
+
     def point_fraction(self, x):
         raise ValueError(f"body {self.name!r} is not a beam")
 
@@ -338,11 +348,20 @@ class FlexibleBody(AbstractBody):
     is a traced parameter (jit/grad/vmap), where x in metres cannot be placed.
     ``"root"`` (x = 0) and ``"tip"`` (x = L) always exist. Marker frames follow the
     cross-section: position u_G(x) and the small rotations of paper eq. 3.7.
+    `frames` (static, 1 to the element count): the number of floating frames that carry
+    the beam (:mod:`jflex.mbs.substructure`): k consecutive FFR pieces, each with its share
+    of the elements and its frame clamped to the previous piece's tip frame, for
+    deflections beyond the range of one frame; 1 is the paper's single-frame beam. Markers,
+    outputs and the body's coordinates mean the same for every k (the beam's nodes, in the
+    root frame); Rayleigh damping acts piece by piece.
     """
 
     name: str = eqx.field(static=True)
     beam: Beam
     marker_fractions: dict[str, float] = eqx.field(static=True)
+    frames: int = eqx.field(static=True)
+    # the pieces with their stiffness kept (see `with_constants`); None: split where used
+    kept_pieces: tuple[Beam, ...] | None
 
     def __init__(
         self,
@@ -351,9 +370,14 @@ class FlexibleBody(AbstractBody):
         markers: Mapping[str, float] | None = None,
         *,
         fractions: Mapping[str, float] | None = None,
+        frames: int = 1,
     ):
         if not isinstance(beam, Beam):
             raise ValueError(f"flexible body {name!r}: beam must be a jflex.fem.Beam")
+        try:
+            beam.split(frames)
+        except ValueError as e:
+            raise ValueError(f"flexible body {name!r}: {str(e).removeprefix('Beam: ')}") from None
         fr = {"root": 0.0, "tip": 1.0}
         for k, f in (fractions or {}).items():
             f = float(f)
@@ -381,42 +405,54 @@ class FlexibleBody(AbstractBody):
         self.name = name
         self.beam = beam
         self.marker_fractions = fr
+        self.frames = int(frames)
+        self.kept_pieces = None
+
+    # ---------------------------------------------------------------- pieces (frames > 1)
+    def pieces(self) -> tuple[Beam, ...]:
+        """The FFR pieces that carry the beam (:meth:`jflex.fem.Beam.split`)."""
+        if self.kept_pieces is not None:
+            return self.kept_pieces
+        return self.beam.split(self.frames)
+
+    def _piece_bounds(self) -> np.ndarray:
+        return substructure.fraction_bounds(self.pieces(), self.beam.element_fractions)
 
     @property
     def n_coords(self) -> int:
         return self.beam.n_coords
 
     def inertia(self, q_f):
-        return self.beam.inertia(q_f)
+        if self.frames == 1:
+            return self.beam.inertia(q_f)
+        return substructure.inertia(self.pieces(), q_f)
 
     def applied_forces(self, A, omega, q_f, q_f_dot, gravity):
         return self.terms(A, omega, q_f, q_f_dot, gravity)[1]
 
     def terms(self, A, omega, q_f, q_f_dot, gravity):
-        b = self.beam
-        inert, qv_body = b.terms(omega, q_f, q_f_dot)  # element-level sums
-        qv = structured.quadratic_velocity(A, qv_body)
-        K = b.stiffness()
-        elastic = -K @ q_f - (
-            b.damping_mass * (inert.M_ff @ q_f_dot) + b.damping_stiffness * (K @ q_f_dot)
-        )
-        Q = qv + ffr.gravity_force(A, gravity, inert) + jnp.concatenate([jnp.zeros(6), elastic])
-        return ffr.mass_matrix(A, inert), Q
+        if self.frames == 1:
+            return substructure.beam_terms(self.beam, A, omega, q_f, q_f_dot, gravity)
+        return substructure.terms(self.pieces(), A, omega, q_f, q_f_dot, gravity)
 
     def dynamic_force(self, A, v, v_dot, q_f, gravity):
-        b = self.beam
-        f, mff_qd = b.inertial_force(A, v, v_dot, q_f, gravity)  # O(nf): no M_b
-        q_f_dot = v[6:]
-        elastic = b.elastic_force(q_f) + (
-            b.damping_mass * mff_qd + b.damping_stiffness * b.elastic_force(q_f_dot)
-        )
-        return f + jnp.concatenate([jnp.zeros(6, dtype=f.dtype), elastic])
+        if self.frames == 1:
+            return substructure.beam_dynamic_force(self.beam, A, v, v_dot, q_f, gravity)
+        return substructure.dynamic_force(self.pieces(), A, v, v_dot, q_f, gravity)
 
     def strain_energy(self, q_f):
-        return self.beam.strain_energy(q_f)
+        if self.frames == 1:
+            return self.beam.strain_energy(q_f)
+        pieces = self.pieces()
+        return sum(
+            p.strain_energy(q) for p, q in zip(pieces, substructure.split_coords(pieces, q_f))
+        )
 
     def with_constants(self):
-        return eqx.tree_at(lambda b: b.beam, self, self.beam.with_stiffness())
+        if self.frames == 1:
+            return eqx.tree_at(lambda b: b.beam, self, self.beam.with_stiffness())
+        pieces = tuple(p.with_stiffness() for p in self.beam.split(self.frames))
+        return eqx.tree_at(lambda b: b.kept_pieces, self, pieces, is_leaf=lambda x: x is None)
 
     def marker_names(self):
         return tuple(self.marker_fractions)
@@ -424,14 +460,27 @@ class FlexibleBody(AbstractBody):
     def marker_frame(self, q_f, marker):
         if marker is None:
             return jnp.zeros(3), jnp.eye(3)
-        return self.beam.marker_frame(q_f, self.marker_fractions[marker])
+        if self.frames == 1:
+            return self.beam.marker_frame(q_f, self.marker_fractions[marker])
+        frac = self.marker_fractions[marker]
+        return substructure.point_frame(self.pieces(), self._piece_bounds(), q_f, frac)
 
     def marker_is_body_fixed(self, marker):
         return marker is None
 
     def marker_force(self, A, force, q_f, marker):
         frac = 0.0 if marker is None else self.marker_fractions[marker]
-        return self.beam.point_force(A, force, q_f, frac)
+        if self.frames == 1:
+            return self.beam.point_force(A, force, q_f, frac)
+        position = lambda q: self._point_position(q, frac)
+        N_p = jax.jacfwd(position)(q_f)
+        return ffr.point_force(A, jnp.asarray(force, dtype=float), position(q_f), N_p)
+
+    def _point_position(self, q_f, fraction):
+        """Body-frame position (3,) of the centre-line point at `fraction` of the length."""
+        if self.frames == 1:
+            return self.beam.displacement_at(q_f, fraction)
+        return substructure.point_frame(self.pieces(), self._piece_bounds(), q_f, fraction)[0]
 
     @property
     def is_flexible(self) -> bool:
@@ -442,16 +491,32 @@ class FlexibleBody(AbstractBody):
         return tuple(f"node{int(k) // 6}.{dof[int(k) % 6]}" for k in self.beam.kept)
 
     def deformation_ratio(self, q_f):
-        """Largest nodal elastic translation / length."""
-        tr = self.beam.nodal(q_f)[:, :3]
-        return jnp.max(jnp.linalg.norm(tr, axis=1)) / self.beam.length
+        """Largest nodal elastic translation / length (with several frames: the largest of
+        the pieces', each in its own frame and over its own length: how far each piece is
+        from its small-deformation range)."""
+        if self.frames == 1:
+            tr = self.beam.nodal(q_f)[:, :3]
+            return jnp.max(jnp.linalg.norm(tr, axis=1)) / self.beam.length
+        pieces = self.pieces()
+        ratios = [
+            jnp.max(jnp.linalg.norm(p.nodal(q)[:, :3], axis=1)) / p.length
+            for p, q in zip(pieces, substructure.split_coords(pieces, q_f))
+        ]
+        return jnp.max(jnp.stack(ratios))
 
     def stiffening_ratio(self, q_f):
-        """:meth:`jflex.fem.Beam.stiffening_ratio` for the linear formulation (0 for the
-        nonlinear one, which includes the stiffening)."""
-        if self.beam.formulation == "linear":
+        """:meth:`jflex.fem.Beam.stiffening_ratio` for the linear formulation (the largest of
+        the pieces' with several frames; 0 for the nonlinear formulation, which includes the
+        stiffening)."""
+        if self.beam.formulation != "linear":
+            return jnp.zeros(())
+        if self.frames == 1:
             return self.beam.stiffening_ratio(q_f)
-        return jnp.zeros(())
+        pieces = self.pieces()
+        ratios = [
+            p.stiffening_ratio(q) for p, q in zip(pieces, substructure.split_coords(pieces, q_f))
+        ]
+        return jnp.max(jnp.stack(ratios))
 
     def deformation_advice(self):
         if self.beam.formulation == "linear":
@@ -459,14 +524,35 @@ class FlexibleBody(AbstractBody):
         return ""
 
     def elastic_nodes(self):
-        """The beam node of each kept nodal coordinate (6 per node, root first)."""
-        return np.asarray(self.beam.kept) // 6
+        """The beam node of each kept nodal coordinate (6 per node, root first; with several
+        frames the same: piece i's local node m is the beam's node offset_i + m)."""
+        if self.frames == 1:
+            return np.asarray(self.beam.kept) // 6
+        pieces = self.pieces()
+        offsets = substructure.node_offsets(pieces)
+        return np.concatenate([np.asarray(p.kept) // 6 + o for p, o in zip(pieces, offsets)])
 
     def marker_nodes(self, marker):
         """The nodes of the element holding the marker whose shape functions do not vanish
-        there (one node at an element's end)."""
-        e, xi = self.beam.locate(0.0 if marker is None else self.marker_fractions[marker])
-        return tuple(k for k, on in ((e, xi < 1.0), (e + 1, xi > 0.0)) if on)
+        there (one node at an element's end); with several frames also move it the tips of
+        the pieces before (:meth:`frame_nodes`)."""
+        frac = 0.0 if marker is None else self.marker_fractions[marker]
+        if self.frames == 1:
+            e, xi = self.beam.locate(frac)
+            return tuple(k for k, on in ((e, xi < 1.0), (e + 1, xi > 0.0)) if on)
+        pieces = self.pieces()
+        i, local = substructure.locate_piece(self._piece_bounds(), frac)
+        e, xi = pieces[i].locate(local)
+        o = int(substructure.node_offsets(pieces)[i])
+        own = tuple(o + k for k, on in ((e, xi < 1.0), (e + 1, xi > 0.0)) if on)
+        return tuple(sorted(set(own) | {n for n in self.frame_nodes() if n <= o}))
+
+    def frame_nodes(self):
+        """The nodes at the pieces' tips but the last (their coordinates move the frames of
+        all the pieces after them); () for one frame."""
+        if self.frames == 1:
+            return ()
+        return tuple(int(n) for n in substructure.node_offsets(self.pieces())[1:])
 
     def point_fraction(self, x):
         """x / L of the centre-line point x [m] (None: the tip, 1)."""
@@ -476,15 +562,17 @@ class FlexibleBody(AbstractBody):
 
     def elastic_displacement(self, q_f, fraction):
         """u_G(x) - (x, 0, 0) of the centre-line point x = fraction * L, foreshortening
-        included."""
-        u = self.beam.displacement_at(q_f, fraction)
+        included (in the root frame for any number of frames)."""
+        u = self._point_position(q_f, fraction)
         return u - jnp.stack([fraction * self.beam.length, jnp.zeros(()), jnp.zeros(())])
 
     def centre_line(self, q_f, per_element):
-        """:meth:`jflex.fem.Beam.centerline`."""
-        return self.beam.centerline(q_f, per_element)
+        """:meth:`jflex.fem.Beam.centerline` (the pieces' lines joined, in the root frame)."""
+        if self.frames == 1:
+            return self.beam.centerline(q_f, per_element)
+        return substructure.centre_line(self.pieces(), q_f, per_element)
 
     def centre_line_deflection(self, q_f, per_element):
         fr = jnp.asarray(self.beam.centerline_fractions(per_element))
         x = jnp.stack([fr * self.beam.length, 0 * fr, 0 * fr], 1)
-        return jnp.linalg.norm(self.beam.centerline(q_f, per_element) - x, axis=1)
+        return jnp.linalg.norm(self.centre_line(q_f, per_element) - x, axis=1)

@@ -21,7 +21,16 @@ __all__ = [
 # Parameters that choose the discretisation / beam theory rather than the physical problem:
 # the reference (a converged solution of the physical problem) still applies when they
 # differ from the defaults.
-MODEL_CHOICES = ("n_elements", "crank_elements", "rod_elements", "formulation", "rotary_inertia")
+MODEL_CHOICES = (
+    "n_elements",
+    "crank_elements",
+    "rod_elements",
+    "frames",
+    "crank_frames",
+    "rod_frames",
+    "formulation",
+    "rotary_inertia",
+)
 
 NO_REFERENCE = "no reference for these parameters"
 

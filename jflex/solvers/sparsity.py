@@ -4,8 +4,8 @@ The residual of an implicit step in x = (q_ddot, lambda) has the Jacobian of the
 damping and stiffness terms. Within a flexible body a coordinate couples only with those of
 its own and the neighbouring nodes (:meth:`jflex.mbs.AbstractBody.elastic_nodes`); the
 rest of the model is a border: the tree-joint coordinates, the coordinates at the nodes
-where joints, cut joints and loads attach (their rows gather the forces of whole subtrees,
-their columns move whole subtrees), and the constraint rows and multipliers. So the
+where joints, cut joints and loads attach and those that carry a body's inner floating
+frames (their rows gather the forces of whole subtrees, their columns move whole subtrees), and the constraint rows and multipliers. So the
 columns of interior coordinates whose nodes are three or more apart (or in different
 bodies) never share a non-border row: one residual evaluation, perturbed along all of
 them at once, gives all those columns ("colouring", Curtis, Powell & Reid 1974); each
@@ -48,9 +48,10 @@ class Coloring:
 
 
 def _attachments(model: Model) -> list[set[int]]:
-    """Per body, the nodes where a joint, a cut joint or a load attaches."""
+    """Per body, the nodes where a joint, a cut joint or a load attaches, and those that
+    move a floating frame inside the body (:meth:`jflex.mbs.AbstractBody.frame_nodes`)."""
     names = model.topology.body_names
-    nodes: list[set[int]] = [set() for _ in names]
+    nodes: list[set[int]] = [set(b.frame_nodes()) for b in model.bodies]
     refs = [r for j in model.joints + model.cut_joints for r in (j.parent, j.child)]
     refs += [ld.marker for ld in model.loads]
     for ref in refs:

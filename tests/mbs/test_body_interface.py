@@ -74,6 +74,9 @@ class SpringMass(mbs.AbstractBody):
     def marker_nodes(self, marker):
         return (0,)
 
+    def frame_nodes(self):
+        return ()
+
     def strain_energy(self, q_f):
         return 0.5 * self.stiffness * q_f[0] ** 2
 

@@ -111,3 +111,23 @@ def test_index1_and_generalized_alpha_routes_agree():
     assert np.abs(d - b["rod_mid_deflection"]).max() < 1e-3 * np.abs(d).max()
     assert np.abs(a["crank_angle"] - b["crank_angle"]).max() < 5e-3 * np.abs(a["crank_angle"]).max()
     assert np.abs(a["slider_x"] - b["slider_x"]).max() < 1e-9
+
+
+def test_rod_carried_by_two_frames_agrees(paper_run):
+    """The rod carried by 2 floating frames (rod_frames=2: two clamped-free pieces from the
+    pin instead of one pinned-pinned beam) closes the same loop: where the deflection is
+    small (0.4 % of the rod's length) the two descriptions of the rod agree with each
+    other far closer than either does with the reference."""
+    _, one, ref = paper_run
+    model = jflex.examples.slider_crank(rod_frames=2)
+    sol = jflex.simulate(model, 1.2, ts=ref["t"], solver=jflex.solvers.GeneralizedAlpha(dt=1e-3))
+    assert sol.ok
+    two = {k: np.asarray(v) for k, v in jflex.examples.slider_crank_outputs(sol).items()}
+    d1, d2, r = one["rod_mid_deflection"], two["rod_mid_deflection"], ref["rod_mid_deflection"]
+    peak = np.abs(r).max()
+    # measured: 2.1e-4 of the peak between them, 1.9 % from the reference
+    assert np.abs(d2 - d1).max() < 1e-3 * peak
+    assert np.abs(d2 - d1).max() < 0.1 * np.abs(d1 - r).max()
+    assert np.abs(d2 - r).max() < 0.03 * peak
+    np.testing.assert_allclose(two["crank_angle"], one["crank_angle"], atol=1e-3 * 3.73)
+    np.testing.assert_allclose(two["slider_x"], one["slider_x"], atol=2e-4)

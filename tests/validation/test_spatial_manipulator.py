@@ -74,6 +74,23 @@ def test_element_convergence(runs, reference):
         assert _rmse(runs[n]["tip_magnitude"], runs[4]["tip_magnitude"]) < 0.2 * to_ref
 
 
+def test_several_frames_converge_to_the_exact_beam(runs, reference):
+    """A beam carried by k floating frames (FlexibleBody(frames=k), k elements): the error
+    of the single frame goes with k (issue 19's goals: RMSE of |d| <= 2 % of the reference
+    peak and the peak within 1 % at the chosen k = 4; measured 13.1 %, 2.1 %, 0.15 % RMSE
+    and +4.4 %, +0.9 %, +0.2 % peak for k = 1, 2, 4)."""
+    ref = reference("spatial_manipulator.csv")["tip_magnitude"]
+    peak = ref.max()
+    out = {1: runs[2], 2: _run(2, frames=2), 4: _run(4, frames=4)}
+    rmse = {k: _rmse(o["tip_magnitude"], ref) / peak for k, o in out.items()}
+    assert rmse[1] > rmse[2] > rmse[4], rmse
+    assert rmse[4] < 0.02
+    assert out[4]["tip_magnitude"].max() == pytest.approx(peak, rel=0.01)
+    # the static sag is the same beam's, for any number of frames
+    for k, o in out.items():
+        assert o["tip_y_b"][0] == pytest.approx(runs[2]["tip_y_b"][0], rel=1e-3), k
+
+
 def test_small_swings_have_the_analytic_period():
     """With a slow hub (1/20 of the rate) the swing is ~1 % of L: linear theory holds."""
     out = _run(1, t1=2.0, omega_theta=np.pi / 20, omega_beta=0.0, gravity=0.0)

@@ -46,6 +46,18 @@ def test_flexible_nonlinear_matches_reference(flexible_runs, reference):
     assert out["tip_axial"].min() == pytest.approx(ref["tip_axial"].min(), rel=0.02)
 
 
+def test_four_frames_meet_the_reference_peak(flexible_runs, reference):
+    """The beam carried by 4 floating frames (5 elements, FlexibleBody(frames=4)): the
+    single frame's peak error -0.37 % falls to ~-0.02 % (issue 19's goal: within 0.1 %),
+    and the whole run's RMSE with it."""
+    ref = reference("spinup_flexible.csv")["tip_transverse"]
+    ref_peak = ref.min()
+    one, four = flexible_runs[5], _run("spin-up", n_elements=5, frames=4)
+    assert abs(four["tip_transverse"].min() - ref_peak) < 1e-3 * abs(ref_peak)
+    rmse = lambda o: np.sqrt(np.mean((o["tip_transverse"] - ref) ** 2))
+    assert rmse(four) < 0.5 * rmse(one)
+
+
 # tip_transverse [m] of 5 elements at t = 2, 5, 6.76, 10, 15, 20 s computed by the code
 # before the beam's body terms were summed element by element (jflex.fem.structured; before:
 # sums over the mass points with the dense point Jacobian). Same physics, same integrator

@@ -1,0 +1,205 @@
+"""A beam carried by several floating frames (jflex.mbs.substructure, FlexibleBody(frames=k)).
+
+Second derivation: the same pieces as separate FlexibleBody bodies, each welded by a Fixed
+joint to the previous one's tip marker, assembled by jflex.mbs.assemble (the model-level
+graph assembly, which composes poses outward through flexible parents). The body that
+chains its pieces inside must give that model's mass matrix, forces, residual, energies,
+momentum and marker poses to round-off, with the same coordinates in the same order.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jflex
+from jflex import mbs
+from jflex.fem import Beam, BeamSection
+from jflex.mbs import assemble
+from jflex.solvers import sparsity
+
+SECTION = BeamSection(E=7e10, G=2.7e10, rho=3000.0, A=4e-4, Iy=2e-7, Iz=3e-7)
+GRAVITY = (0.3, -1.0, -9.81)
+
+
+def _beam(n_elements, **kw):
+    kw = {"damping_mass": 0.1, "damping_stiffness": 1e-3, **kw}
+    return Beam(2.0, SECTION, n_elements, **kw)
+
+
+def _hub():
+    return mbs.RigidBody(
+        "hub", mass=1.0, inertia=(1.0, 2.0, 3.0), markers={"rim": mbs.Frame((0.3, 0.0, 0.0))}
+    )
+
+
+def _chained(beam, frames, x_load):
+    """Hub on a spherical joint, the beam carried by `frames` frames, a load at x_load."""
+    body = mbs.FlexibleBody("beam", beam, frames=frames, markers={"load": x_load})
+    joints = [mbs.Spherical("hub", "ground", "hub"), mbs.Fixed("clamp", "hub.rim", "beam")]
+    load = mbs.PointForce("f", "beam.load", (1.0, 2.0, 3.0))
+    return mbs.Model([_hub(), body], joints, loads=[load], gravity=GRAVITY)
+
+
+def _welded(beam, frames, x_load):
+    """The same pieces as bodies beam0, beam1, ... welded tip to root; the load on the
+    piece that holds x_load (as the chained body places it)."""
+    pieces = beam.split(frames)
+    starts = np.concatenate([[0.0], np.cumsum([float(p.length) for p in pieces])])
+    k = int(min(np.searchsorted(starts, x_load, side="right") - 1, frames - 1))
+    bodies, joints = [_hub()], [mbs.Spherical("hub", "ground", "hub")]
+    for i, p in enumerate(pieces):
+        markers = {"load": x_load - starts[i]} if i == k else None
+        bodies.append(mbs.FlexibleBody(f"beam{i}", p, markers=markers))
+        parent = "hub.rim" if i == 0 else f"beam{i - 1}.tip"
+        joints.append(mbs.Fixed(f"weld{i}", parent, f"beam{i}"))
+    load = mbs.PointForce("f", f"beam{k}.load", (1.0, 2.0, 3.0))
+    return mbs.Model(bodies, joints, loads=[load], gravity=GRAVITY), k
+
+
+def _state(n, seed=0):
+    rng = np.random.default_rng(seed)
+    q = 0.05 * rng.normal(size=n)
+    return tuple(jnp.asarray(a) for a in (q, rng.normal(size=n), rng.normal(size=n)))
+
+
+@eqx.filter_jit
+def _evaluate(model, q, qd, qdd, markers, t=0.3):
+    M, Q = assemble.equations_of_motion(model, q, qd, t)
+    out = {
+        "M": M,
+        "Q": Q,
+        "residual": assemble.dynamic_residual(model, q, qd, qdd, t),
+        "kinetic": assemble.kinetic_energy(model, q, qd, t),
+        "gravity": assemble.gravity_energy(model, q, t),
+        "strain": assemble.strain_energy(model, q),
+        "momentum": assemble.generalized_momentum(model, q, qd, t),
+    }
+    for i, ref in enumerate(markers):
+        out[f"marker{i}"], out[f"axes{i}"] = assemble.marker_pose(model, q, t, ref)
+    return out
+
+
+def _rel(a, b):
+    return float(jnp.max(jnp.abs(a - b)) / jnp.max(jnp.abs(b)))
+
+
+@pytest.mark.parametrize(
+    "n_elements, frames, x_load",
+    [(5, 3, 0.8), (3, 3, 2.0)],
+    ids=["pieces of 2, 2, 1, load on a boundary", "one element each, load at the tip"],
+)
+def test_chained_body_equals_the_welded_pieces(n_elements, frames, x_load):
+    beam = _beam(n_elements)
+    chained = _chained(beam, frames, x_load)
+    welded, k = _welded(beam, frames, x_load)
+    assert chained.n_coords == welded.n_coords == 3 + 6 * n_elements
+    q, qd, qdd = _state(chained.n_coords)
+    a = _evaluate(chained, q, qd, qdd, ("beam.tip", "beam.load"))
+    b = _evaluate(welded, q, qd, qdd, (f"beam{frames - 1}.tip", f"beam{k}.load"))
+    for name in a:
+        assert _rel(a[name], b[name]) < 1e-13, name
+    # the body's d'Alembert force is its terms'
+    assert _rel(a["residual"], a["M"] @ qdd - a["Q"]) < 1e-12
+    line, joined, tip = _centre_lines(chained, welded, q, frames)
+    assert float(jnp.max(jnp.abs(line - joined))) < 1e-14
+    assert float(jnp.max(jnp.abs(tip - joined[-1]))) < 1e-14
+
+
+@eqx.filter_jit
+def _centre_lines(chained, welded, q, frames, t=0.3):
+    """The chained body's centre line and tip, and the welded pieces' lines joined, all in
+    the root frame."""
+    body = chained.body("beam")
+    qf = chained.elastic_coords(q, "beam")
+    poses = assemble.body_poses(welded, q, t)
+    R0, A0, _ = poses[1]
+    joined = []
+    for i in range(frames):
+        R, A, qfi = poses[1 + i]
+        line = welded.bodies[1 + i].centre_line(qfi, 3)
+        joined.append((R[None, :] + line @ A.T - R0[None, :]) @ A0)
+    joined = jnp.concatenate([ln[:-1] for ln in joined[:-1]] + [joined[-1]])
+    tip = body.elastic_displacement(qf, 1.0) + jnp.array([2.0, 0.0, 0.0])
+    return body.centre_line(qf, 3), joined, tip
+
+
+def test_one_frame_is_the_single_beam():
+    """frames=1 is the FFR beam itself: the same body terms as the Beam's."""
+    beam = _beam(3)
+    body = mbs.FlexibleBody("beam", beam)
+    assert body.frames == 1 and body.frame_nodes() == ()
+    q = 1e-2 * jnp.arange(beam.n_coords, dtype=float)
+    A = jnp.eye(3)
+    M, _ = eqx.filter_jit(body.terms)(A, jnp.ones(3), q, q, jnp.zeros(3))
+    assert jnp.array_equal(M, eqx.filter_jit(beam.mass_matrix)(A, q))
+    assert np.array_equal(body.elastic_nodes(), np.asarray(beam.kept) // 6)
+
+
+def test_split_and_bad_frames():
+    beam = Beam(2.0, SECTION, 5, element_fractions=[0.1, 0.2, 0.3, 0.2, 0.2])
+    pieces = beam.split(2)
+    assert [p.n_elements for p in pieces] == [3, 2]
+    assert [float(p.length) for p in pieces] == pytest.approx([1.2, 0.8], rel=1e-14)
+    assert pieces[0].element_fractions == pytest.approx((1 / 6, 2 / 6, 3 / 6), rel=1e-14)
+    body = mbs.FlexibleBody("beam", beam, frames=2)
+    # the chained body has the beam's nodes and coordinates; the first piece's tip moves
+    # the second piece's frame
+    assert body.n_coords == beam.n_coords
+    assert np.array_equal(body.elastic_nodes(), np.asarray(beam.kept) // 6)
+    assert body.frame_nodes() == (3,)
+    assert body.marker_nodes("tip") == (3, 5)
+    assert body.elastic_coordinate_names() == mbs.FlexibleBody("b", beam).elastic_coordinate_names()
+    for bad in (0, 6, 1.5, True):
+        with pytest.raises(ValueError, match="flexible body 'beam': frames must be an integer"):
+            mbs.FlexibleBody("beam", beam, frames=bad)
+    pinned = Beam(2.0, SECTION, 4, reference="pinned-pinned")
+    with pytest.raises(ValueError, match="flexible body 'rod'.*must be 'clamped-free'"):
+        mbs.FlexibleBody("rod", pinned, frames=2)
+
+
+def test_piece_tips_are_border_of_the_grouped_matrix():
+    """The first pieces' tips couple with every coordinate after them: the colouring puts
+    them on the border, and each colour still reaches at most one coordinate of every
+    non-border row (checked on the exact Jacobian's pattern)."""
+    model = jflex.examples.spin_up_beam(n_elements=12, frames=3, formulation="linear")
+    c = sparsity.coloring(model, force=True)
+    nf = model.n_coords
+    tips = [4, 8]  # nodes at the pieces' tips
+    border = set(np.flatnonzero(c.body < 0))
+    for node in tips:
+        assert set(range(6 * (node - 1), 6 * node)) <= border
+    model = model.with_constants()
+    q, qd, qdd = _state(nf, seed=3)
+    q = 1e-2 * q
+    residual = lambda x, a: assemble.dynamic_residual(model, x, qd, a, 0.2)
+    J_q, J_a = jax.jit(jax.jacfwd(residual, argnums=(0, 1)))(q, qdd)
+    J = J_q + J_a
+    rows = np.asarray(jnp.abs(J) > 1e-9 * jnp.max(jnp.abs(J)))
+    inner = np.array([r not in border for r in range(nf)])
+    for k in range(c.n_colors):
+        cols = np.flatnonzero(c.colors == k)
+        assert np.all(rows[np.ix_(inner, cols)].sum(axis=1) <= 1), k
+
+
+def test_gradient_through_four_frames_matches_central_differences():
+    """d(tip deflection at 0.3 s)/d(Young's modulus scale) of the spin-up beam carried by 4
+    frames (4 elements), forward mode through generalized-alpha (the implicit-function
+    derivative of each Newton solve), against central differences of the same discrete
+    map: step 1e-4 (truncation ~1e-8 relative), Newton to 1e-12 (its error / step ~1e-8)."""
+    solver = jflex.solvers.GeneralizedAlpha(dt=0.01, newton_rtol=1e-12, newton_atol=1e-12)
+    ts = np.array([0.0, 0.3])
+
+    def tip(scale):
+        model = jflex.examples.spin_up_beam(
+            n_elements=4, frames=4, youngs_modulus=7e10 * scale, omega_s=6.0, T_s=0.5
+        )
+        sol = jflex.simulate(model, 0.3, ts=ts, solver=solver, mode="forward")
+        return sol.tip_deflection("beam")[-1, 1]
+
+    g = jax.jacfwd(tip)(1.0)
+    eps = 1e-4
+    fd = (tip(1.0 + eps) - tip(1.0 - eps)) / (2 * eps)
+    assert abs(float(fd)) > 1e-6  # the deflection does depend on the stiffness
+    assert abs(float(g - fd)) < 1e-5 * abs(float(fd)), (g, fd)
