@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import warnings
 from typing import TYPE_CHECKING
 
 import jax
@@ -14,7 +15,7 @@ import numpy as np
 from jaxtyping import ArrayLike
 
 from ._results import SimulationError
-from .mbs import constraints
+from .mbs import constraints, monitors
 from .mbs.model import Model
 from .solution import Solution
 from .solvers.integrator import AbstractIntegrator, Mode, check_mode
@@ -255,4 +256,7 @@ def simulate(
             msg = None  # traced (under jit/vmap/grad): inspect sol.result instead
         if msg:
             raise SimulationError(msg)
+    if isinstance(sol.q, jax.Array) and not isinstance(sol.q, jax.core.Tracer):
+        for advice in monitors.frames_advice(model, sol.q):
+            warnings.warn(advice, monitors.LargeDeflectionWarning, stacklevel=2)
     return sol

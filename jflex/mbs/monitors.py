@@ -3,7 +3,12 @@
 
 from __future__ import annotations
 
+import math
+
+import equinox as eqx
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from .._results import RESULTS
@@ -45,3 +50,48 @@ def monitor_code(model, y, limit, stiff_limit):
         code = jnp.where(jnp.any(r > limit), RESULTS.deformation_limit._value, code)
     code = jnp.where(jnp.all(jnp.isfinite(y)), code, RESULTS.non_finite._value)
     return code.astype(jnp.int32)
+
+
+# The range of one floating frame, measured against the geometrically exact references
+# (benchmarks/convergence_frames.py): the single-frame beam's peak error is 0.37 % at a
+# deflection of 5.7 % of L (flexible spin-up) and 4.4 % at 23 % of L (spatial manipulator),
+# ~1 % (r / 0.10)^1.77 for r = deflection / L; k frames divide it by about k^2 (spin-up
+# 0.37, 0.11, 0.018, 0.005 % for k = 1, 2, 4, 8; manipulator 4.4, 0.89, 0.18 %).
+ONE_FRAME_RANGE = 0.10
+_ERROR_EXPONENT = 1.77
+
+
+class LargeDeflectionWarning(UserWarning):
+    """A beam on one floating frame deflected past the range where that frame is accurate
+    to ~1 % (:data:`ONE_FRAME_RANGE` of its length); more frames would be."""
+
+
+@eqx.filter_jit
+def _largest_deformation(model: Model, q: Float[Array, "T n"]) -> Float[Array, " nb"]:
+    r = jax.vmap(lambda qi: deformation_ratios(model, qi))(q)
+    return jnp.max(jnp.where(jnp.isfinite(r), r, 0.0), axis=0, initial=0.0)
+
+
+def frames_advice(model: Model, q: Float[Array, "T n"]) -> list[str]:
+    """For each beam on one floating frame whose largest deformation ratio over the saved
+    states `q` passes :data:`ONE_FRAME_RANGE`, a sentence naming it, the estimated error of
+    the single frame and the number of frames that brings it under 1 %."""
+    names = model.flexible_bodies()
+    single = [getattr(model.body(n), "frames", None) == 1 for n in names]
+    if not any(single):
+        return []
+    largest = np.asarray(_largest_deformation(model, q))
+    out = []
+    for name, one, r in zip(names, single, largest):
+        if not one or not r > ONE_FRAME_RANGE:
+            continue
+        error = (r / ONE_FRAME_RANGE) ** _ERROR_EXPONENT  # [%]
+        k = max(2, math.ceil(math.sqrt(error)))
+        out.append(
+            f"beam {name!r} deflected by {100 * r:.3g} % of its length, past the "
+            f"{100 * ONE_FRAME_RANGE:.3g} % where one floating frame is accurate to ~1 %: "
+            f"expect ~{error:.2g} % error against a geometrically exact beam; "
+            f"FlexibleBody(..., frames={k}) (--set frames={k}, on at least {k} elements) "
+            "would bring it under 1 %"
+        )
+    return out

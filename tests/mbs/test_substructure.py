@@ -16,7 +16,7 @@ import pytest
 import jflex
 from jflex import mbs
 from jflex.fem import Beam, BeamSection
-from jflex.mbs import assemble
+from jflex.mbs import assemble, monitors
 from jflex.solvers import sparsity
 
 SECTION = BeamSection(E=7e10, G=2.7e10, rho=3000.0, A=4e-4, Iy=2e-7, Iz=3e-7)
@@ -203,3 +203,28 @@ def test_gradient_through_four_frames_matches_central_differences():
     fd = (tip(1.0 + eps) - tip(1.0 - eps)) / (2 * eps)
     assert abs(float(fd)) > 1e-6  # the deflection does depend on the stiffness
     assert abs(float(g - fd)) < 1e-5 * abs(float(fd)), (g, fd)
+
+
+def test_advice_for_a_single_frame_past_its_range():
+    """The range of one frame (10 % of L, where the measured peak error reaches ~1 %): a
+    beam on one frame deflected by 23 % of L (the manipulator's swing) is told its error
+    (~4.4 %, measured) and the frames that bring it under 1 % (3: 4.4 / 3^2); within the
+    range, or on several frames, nothing."""
+    model = jflex.examples.spin_up_beam(n_elements=2)
+    q = jnp.zeros((3, model.n_coords))
+    tip = model.topology.elastic_slices[1][0] + 6 + 1  # node 2, v
+    assert monitors.frames_advice(model, q.at[1, tip].set(0.05 * 10.0)) == []
+    (advice,) = monitors.frames_advice(model, q.at[1, tip].set(0.23 * 10.0).at[2, 0].set(jnp.inf))
+    assert "beam 'beam' deflected by 23 % of its length" in advice
+    assert "~4.4 % error" in advice and "frames=3" in advice
+    two = jflex.examples.spin_up_beam(n_elements=2, frames=2)
+    assert monitors.frames_advice(two, q.at[1, tip].set(0.23 * 10.0)) == []
+
+
+def test_a_run_past_the_range_warns_once(monkeypatch):
+    monkeypatch.setattr(monitors, "ONE_FRAME_RANGE", 1e-6)
+    model = jflex.examples.spin_up_beam(n_elements=1)
+    solver = jflex.solvers.GeneralizedAlpha(dt=0.05)
+    with pytest.warns(monitors.LargeDeflectionWarning, match="beam 'beam' deflected") as rec:
+        jflex.simulate(model, 1.0, solver=solver)
+    assert len([w for w in rec if issubclass(w.category, monitors.LargeDeflectionWarning)]) == 1

@@ -47,12 +47,12 @@ def test_flexible_nonlinear_matches_reference(flexible_runs, reference):
 
 
 def test_four_frames_meet_the_reference_peak(flexible_runs, reference):
-    """The beam carried by 4 floating frames (5 elements, FlexibleBody(frames=4)): the
-    single frame's peak error -0.37 % falls to ~-0.02 % (issue 19's goal: within 0.1 %),
-    and the whole run's RMSE with it."""
+    """The beam carried by 4 floating frames (8 elements, FlexibleBody(frames=4)): the
+    single frame's peak error -0.37 % falls to -0.018 % (issue 19's goal: within 0.1 %),
+    and the whole run's RMSE with it (0.15 % -> 0.008 % of the peak)."""
     ref = reference("spinup_flexible.csv")["tip_transverse"]
     ref_peak = ref.min()
-    one, four = flexible_runs[5], _run("spin-up", n_elements=5, frames=4)
+    one, four = flexible_runs[5], _run("spin-up", n_elements=8, frames=4)
     assert abs(four["tip_transverse"].min() - ref_peak) < 1e-3 * abs(ref_peak)
     rmse = lambda o: np.sqrt(np.mean((o["tip_transverse"] - ref) ** 2))
     assert rmse(four) < 0.5 * rmse(one)
