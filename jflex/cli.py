@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
+import warnings
 
 __all__ = ["main", "build_parser"]
 
@@ -501,6 +502,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    # a warning reads as one line of the run's report, not as a source location
+    formatwarning = warnings.formatwarning
+    warnings.formatwarning = lambda message, category, *_, **__: (
+        f"warning ({category.__name__}): {message}\n"
+    )
     try:
         if args.command == "list":
             return _cmd_list(args)
@@ -526,6 +532,8 @@ def main(argv: list[str] | None = None) -> int:
             _err(str(e))
             return 1
         raise
+    finally:
+        warnings.formatwarning = formatwarning
     return 2
 
 

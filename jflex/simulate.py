@@ -256,7 +256,8 @@ def simulate(
             msg = None  # traced (under jit/vmap/grad): inspect sol.result instead
         if msg:
             raise SimulationError(msg)
-    if isinstance(sol.q, jax.Array) and not isinstance(sol.q, jax.core.Tracer):
+    concrete = isinstance(sol.q, jax.Array) and not isinstance(sol.q, jax.core.Tracer)
+    if concrete and sol.ok:
         for advice in monitors.frames_advice(model, sol.q):
             warnings.warn(advice, monitors.LargeDeflectionWarning, stacklevel=2)
     return sol

@@ -147,16 +147,27 @@ def piece_velocities(pieces: tuple[Beam, ...], A, q_f, v) -> list:
 
 def dynamic_force(pieces: tuple[Beam, ...], A, v, v_dot, q_f, gravity):
     """``M_b v_dot - Q_b`` (6 + nf,) of the chained body: ``sum_i J_i^T f_i`` with f_i the
-    pieces' single-frame d'Alembert forces at their accelerations ``J_i v_dot + a_i``."""
+    pieces' single-frame d'Alembert forces at their accelerations ``J_i v_dot + a_i``.
+
+    With ``f_i = [F_i, T_i, G_i]`` (force, moment in the piece's axes, elastic part),
+    ``v_i . f_i = F_i . (R_dot + A (omega x r_i + dr_i)) + T_i . (C_i^T omega +
+    vee(C_i^T dC_i)) + G_i . q_fi_dot``; the terms in (dr_i, dC_i), linear in q_f_dot through
+    the frames' jvp, transpose by one vjp of the frames with the cotangents A^T F_i and
+    ``1/2 C_i skew(T_i)`` (since ``T . vee(M) = 1/2 <skew(T), M>`` for a skew M)."""
     vel = lambda A_, q_, v_: piece_velocities(pieces, A_, q_, v_)
     v_i, vdot_i = jax.jvp(vel, (A, q_f, v), (A @ skew(v[3:6]), v[6:], v_dot))
-    _, C = piece_frames(pieces, q_f)
+    (r, C), frames_vjp = jax.vjp(lambda q: piece_frames(pieces, q), q_f)
     A_i = list(jnp.einsum("ij,kjl->kil", A, C))
     forces = per_piece(
         pieces, beam_dynamic_force, A_i, v_i, vdot_i, split_coords(pieces, q_f), shared=(gravity,)
     )
-    _, transpose = jax.vjp(lambda v_: vel(A, q_f, v_), v)
-    return transpose(forces)[0]
+    F = jnp.stack([f[:3] for f in forces])
+    T = jnp.stack([f[3:6] for f in forces])
+    F_body = F @ A  # rows A^T F_i
+    moment = jnp.sum(jnp.cross(r, F_body) + jnp.einsum("kij,kj->ki", C, T), axis=0)
+    elastic = frames_vjp((F_body, 0.5 * jnp.einsum("kij,kjl->kil", C, jax.vmap(skew)(T))))[0]
+    elastic = elastic + jnp.concatenate([f[6:] for f in forces])
+    return jnp.concatenate([jnp.sum(F, axis=0), moment, elastic])
 
 
 def terms(pieces: tuple[Beam, ...], A, omega, q_f, q_f_dot, gravity):
