@@ -20,10 +20,11 @@ EPILOG_RUN = """examples:
   jflex run spin-up --formulation linear --t1 6
   jflex run spin-up-stiff --elements 3 --set omega_s=4 --set T_s=10
   jflex run spatial-manipulator --set smoothing=0.025 --out manip
+  jflex run spatial-manipulator --elements 4 --set frames=4
 
 Values given with --set are read as bool (true/false), int, float, none or a string.
 The reference comparison is made only when every physical parameter has its default
-(n_elements, formulation and rotary_inertia may differ); see `jflex list`.
+(n_elements, frames, formulation and rotary_inertia may differ); see `jflex list`.
 """
 
 
@@ -37,7 +38,7 @@ NAME=start:stop:count sweeps count equally spaced values (both ends included),
 NAME=a,b,c the listed values, NAME=value fixes a parameter for all variants.
 Several swept parameters give the full grid (first slowest), or with --zip the
 i-th values together. Swept values must be numbers; parameters that change the
-model's structure (n_elements, tip_mass 0 vs > 0 in spin-up) are allowed and run
+model's structure (n_elements, frames, tip_mass 0 vs > 0 in spin-up) are allowed and run
 as separate batches.
 """
 

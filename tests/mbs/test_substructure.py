@@ -228,3 +228,38 @@ def test_a_run_past_the_range_warns_once(monkeypatch):
     with pytest.warns(monitors.LargeDeflectionWarning, match="beam 'beam' deflected") as rec:
         jflex.simulate(model, 1.0, solver=solver)
     assert len([w for w in rec if issubclass(w.category, monitors.LargeDeflectionWarning)]) == 1
+
+
+def test_outputs_geometry_and_vtk_see_one_body(tmp_path):
+    """A short spin-up on 3 frames: the drawn line (geometry, VTK) is one beam, root to
+    tip, whose last point is the tip marker; tip_deflection is the tip's elastic
+    displacement in the root frame, as for one frame."""
+    import meshio
+
+    from jflex import geometry
+    from jflex.vtk import write_vtk
+
+    model = jflex.examples.spin_up_beam(n_elements=3, frames=3, omega_s=6.0, T_s=0.5)
+    sol = jflex.simulate(
+        model, 0.3, ts=np.linspace(0.0, 0.3, 4), solver=jflex.solvers.GeneralizedAlpha(dt=0.01)
+    )
+    fr = geometry.solution_frames(sol)
+    assert set(fr.beams) == {"beam"}
+    line = np.asarray(fr.beams["beam"])
+    (tip,) = sol.marker_positions("beam.tip")
+    np.testing.assert_allclose(line[:, -1], tip, atol=1e-13)
+    np.testing.assert_allclose(line[:, 0], sol.marker_positions("beam.root")[0], atol=1e-13)
+    assert float(np.max(np.abs(line[-1, -1] - line[0, -1]))) > 0.1  # the beam turned
+    # the tip deflection in the root frame: the tip's position there minus (L, 0, 0)
+    d = np.asarray(sol.tip_deflection("beam"))
+    root, axes = sol.marker_positions("beam.root")[0], np.asarray(sol.marker_orientation("beam"))
+    local = np.einsum("tji,tj->ti", axes, tip - root)
+    np.testing.assert_allclose(d, local - np.array([10.0, 0.0, 0.0]), atol=1e-12)
+    assert float(np.max(np.abs(d[:, 1]))) > 1e-3
+    write_vtk(tmp_path / "b.pvd", fr)
+    files = sorted((tmp_path / "b_vtk").glob("*.vtu"))
+    mesh = meshio.read(files[-1])
+    P = line.shape[1]  # the beam's points first, then the hub's frame
+    np.testing.assert_allclose(mesh.points[:P], line[-1], atol=1e-12)
+    chain = np.stack([np.arange(P - 1), np.arange(1, P)], 1)
+    np.testing.assert_array_equal(mesh.cells_dict["line"][: P - 1], chain)
