@@ -185,6 +185,9 @@ class Beam(eqx.Module):
         pieces = []
         for a, b in zip(bounds[:-1], bounds[1:]):
             share = float(fr[a:b].sum())
+            local = fr[a:b] / share
+            if np.allclose(local, local[0], rtol=1e-12, atol=0.0):
+                local = np.full(b - a, 1.0 / (b - a))  # uniform: equal pieces vmap together
             piece = object.__new__(Beam)
             for f in dataclasses.fields(Beam):
                 object.__setattr__(piece, f.name, getattr(self, f.name))
@@ -192,7 +195,7 @@ class Beam(eqx.Module):
                 ("length", self.length * share),
                 ("n_elements", int(b - a)),
                 ("section_of_element", self.section_of_element[a:b]),
-                ("element_fractions", tuple(float(x) for x in fr[a:b] / share)),
+                ("element_fractions", tuple(float(x) for x in local)),
                 ("stiffness_matrix", None),
                 ("element_stiffness_matrices", None),
             ):
