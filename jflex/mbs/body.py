@@ -20,6 +20,7 @@ from jaxtyping import Array, ArrayLike, Float
 from .._checks import check_value
 from ..fem import ffr
 from ..fem.beam import Beam
+from ..fem.shape import N_NODE_DOF
 from . import substructure
 from .marker import Frame
 
@@ -181,6 +182,13 @@ class AbstractBody(eqx.Module):
         pieces' tips but the last); () for a body with one frame."""
 
     @abc.abstractmethod
+    def one_frame_deflection(self, q_f: np.ndarray) -> float | None:
+        """For a beam on one floating frame, the largest
+        :meth:`deformation_ratio` [-] over the states `q_f` (numpy, (T, nf); states with a
+        non-finite ratio left out), evaluated in numpy after a run; None for any other
+        body (rigid, or a beam on several frames)."""
+
+    @abc.abstractmethod
     def point_fraction(self, x: float | None) -> float:
         """The fraction of the length [-] (static) of the point at x [m] along the body
         (None: the tip), for :meth:`elastic_displacement`.
@@ -326,6 +334,9 @@ class RigidBody(AbstractBody):
 
     def frame_nodes(self):
         return ()
+
+    def one_frame_deflection(self, q_f):
+        return None
 
     def point_fraction(self, x):
         raise ValueError(f"body {self.name!r} is not a beam")
@@ -553,6 +564,16 @@ class FlexibleBody(AbstractBody):
         if self.frames == 1:
             return ()
         return tuple(int(n) for n in substructure.node_offsets(self.pieces())[1:])
+
+    def one_frame_deflection(self, q_f):
+        if self.frames != 1:
+            return None
+        beam = self.beam
+        full = np.zeros(q_f.shape[:-1] + (N_NODE_DOF * beam.n_nodes,))
+        full[..., beam.kept] = q_f
+        translations = full.reshape(*q_f.shape[:-1], beam.n_nodes, N_NODE_DOF)[..., :3]
+        ratio = np.linalg.norm(translations, axis=-1).max(axis=-1) / float(beam.length)
+        return float(np.max(ratio[np.isfinite(ratio)], initial=0.0))
 
     def point_fraction(self, x):
         """x / L of the centre-line point x [m] (None: the tip, 1)."""

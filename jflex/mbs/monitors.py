@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import math
 
-import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -66,25 +64,19 @@ class LargeDeflectionWarning(UserWarning):
     to ~1 % (:data:`ONE_FRAME_RANGE` of its length); more frames would be."""
 
 
-@eqx.filter_jit
-def _largest_deformation(model: Model, q: Float[Array, "T n"]) -> Float[Array, " nb"]:
-    r = jax.vmap(lambda qi: deformation_ratios(model, qi))(q)
-    return jnp.max(jnp.where(jnp.isfinite(r), r, 0.0), axis=0, initial=0.0)
-
-
 def frames_advice(model: Model, q: Float[Array, "T n"]) -> list[str]:
     """For each beam on one floating frame whose largest deformation ratio over the saved
     states `q` passes :data:`ONE_FRAME_RANGE`, a sentence naming it, the estimated error of
-    the single frame and the number of frames that brings it under 1 %."""
-    names = model.flexible_bodies()
-    single = [getattr(model.body(n), "frames", None) == 1 for n in names]
-    if not any(single):
-        return []
-    largest = np.asarray(_largest_deformation(model, q))
+    the single frame and the number of frames that brings it under 1 %. Evaluated in numpy
+    (:meth:`~jflex.mbs.AbstractBody.one_frame_deflection`): no program to compile after a
+    run."""
+    q = np.asarray(q)
     out = []
-    for name, one, r in zip(names, single, largest):
-        if not one or not r > ONE_FRAME_RANGE:
+    for body, (a, e) in zip(model.bodies, model.topology.elastic_slices):
+        r = body.one_frame_deflection(q[:, a:e])
+        if r is None or not r > ONE_FRAME_RANGE:
             continue
+        name = body.name
         error = (r / ONE_FRAME_RANGE) ** _ERROR_EXPONENT  # [%]
         k = max(2, math.ceil(math.sqrt(error)))
         out.append(

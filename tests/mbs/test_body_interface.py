@@ -77,6 +77,9 @@ class SpringMass(mbs.AbstractBody):
     def frame_nodes(self):
         return ()
 
+    def one_frame_deflection(self, q_f):
+        return None
+
     def strain_energy(self, q_f):
         return 0.5 * self.stiffness * q_f[0] ** 2
 

@@ -263,3 +263,21 @@ def test_outputs_geometry_and_vtk_see_one_body(tmp_path):
     np.testing.assert_allclose(mesh.points[:P], line[-1], atol=1e-12)
     chain = np.stack([np.arange(P - 1), np.arange(1, P)], 1)
     np.testing.assert_array_equal(mesh.cells_dict["line"][: P - 1], chain)
+
+
+@pytest.mark.parametrize("reference", ["clamped-free", "pinned-pinned"])
+def test_one_frame_deflection_is_the_largest_deformation_ratio(reference):
+    """The numpy maximum after a run equals the traced deformation_ratio's over the states
+    (a second derivation, vmapped under jit), non-finite states left out; None on several
+    frames and for a rigid body."""
+    beam = Beam(2.0, SECTION, 3, reference=reference)
+    body = mbs.FlexibleBody("b", beam)
+    q = np.random.default_rng(1).normal(size=(5, beam.n_coords)) * 0.1
+    q[3, 2] = np.nan
+    ratio = jax.jit(jax.vmap(body.deformation_ratio))(jnp.asarray(q))
+    expected = float(jnp.max(jnp.where(jnp.isfinite(ratio), ratio, 0.0)))
+    assert body.one_frame_deflection(q) == pytest.approx(expected, rel=1e-14)
+    assert np.isnan(np.asarray(ratio)[3])
+    if reference == "clamped-free":
+        assert mbs.FlexibleBody("b", beam, frames=2).one_frame_deflection(q) is None
+    assert mbs.RigidBody("r", mass=1.0, inertia=jnp.eye(3)).one_frame_deflection(q) is None
