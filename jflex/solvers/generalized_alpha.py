@@ -612,9 +612,11 @@ def integrate(
         qdd, lam = x[:n], x[n:]
         a = jnp.where(init, qdd, a)
         if method.adaptive:
+            # the step control is not differentiated: the derivative is that of the steps
+            # taken (the sqrt at a zero error, e.g. the h = 0 solve, would make it NaN)
             err_q = h_eff**2 * jnp.abs(beta - 1.0 / 6.0) * (a - c["state"][3])
             scale = method.atol + method.rtol * jnp.abs(q)
-            err = jnp.sqrt(jnp.mean((err_q / scale) ** 2))
+            err = jax.lax.stop_gradient(jnp.sqrt(jnp.mean((err_q / scale) ** 2)))
             err = jnp.where(ok & jnp.isfinite(err), err, jnp.inf)
             accept = err <= 1.0
             factor = jnp.clip(0.9 * jnp.where(err > 0, err, 1e-10) ** (-1.0 / 3.0), 0.2, 2.0)

@@ -115,6 +115,31 @@ def test_gradient_through_generalized_alpha_matches_finite_differences(model, y0
     assert abs(float(g - fd)) < 1e-6 * abs(float(fd)), (g, fd)
 
 
+def test_adaptive_step_gradients_are_those_of_the_steps_taken():
+    """With adaptive steps, jax.grad (checkpointed loop) of a spin-up's tip equals
+    jax.jacfwd (plain loop) to round-off, and is finite: the step control is not
+    differentiated (its error norm's sqrt at zero, in the h = 0 solve, made the reverse
+    gradient NaN). Central differences also move the adaptive grid with the parameter,
+    which the derivative leaves out: they agree to 1e-3 (measured 8e-5)."""
+    from jflex import studies
+    from jflex.examples import spin_up_beam
+
+    build = studies.parametrize(spin_up_beam, n_elements=2, length=3.0, T_s=1.0)
+    solver = GA(adaptive=True, dt=0.05, rtol=1e-6, atol=1e-8)
+    tip = lambda sol: sol.tip_deflection("beam")[:, 1]
+    kw = dict(ts=TS, max_steps=150, solver=solver)
+    rev = studies.trajectory(build, tip, T1, **kw)
+    fwd = studies.trajectory(build, tip, T1, mode="forward", **kw)
+    loss = lambda f: lambda w: jnp.sum(f({"omega_s": w}))
+    w = jnp.asarray(0.5)
+    g = jax.grad(loss(rev))(w)
+    assert np.isfinite(float(g))
+    np.testing.assert_allclose(g, jax.jacfwd(loss(fwd))(w), rtol=1e-12)
+    eps = 1e-4
+    fd = (loss(rev)(w + eps) - loss(rev)(w - eps)) / (2 * eps)
+    assert abs(float(g / fd) - 1.0) < 1e-3, (g, fd)
+
+
 def test_newton_root_matches_exact_newton(model, y0):
     """One step's Newton solve (forward-difference iteration matrix, built one column per
     residual evaluation) reaches the root that Newton with the exact Jacobian (jax.jacfwd)

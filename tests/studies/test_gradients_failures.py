@@ -17,7 +17,11 @@ from jflex.examples import spin_up_beam
 
 T1 = 0.5
 TS = np.linspace(0.0, T1, 6)
-MAX_STEPS = 60  # the fast spin-up (6 rad/s) needs more steps; the slow one (0.01) fewer
+# the examples' integrator, adaptive: the fast spin-up (6 rad/s) needs more steps than
+# MAX_STEPS, the slow one (0.01 rad/s) fewer (the failure semantics are the studies', for
+# any integrator; this one compiles its reverse mode in a fraction of Kvaerno5's time)
+SOLVER = jflex.solvers.GeneralizedAlpha(adaptive=True, dt=0.05, rtol=1e-6, atol=1e-8)
+MAX_STEPS = 150  # the fast run fails between 0.3 and 0.4 s (measured)
 FAST, SLOW = 6.0, 0.01
 
 build = studies.parametrize(spin_up_beam, n_elements=2, length=3.0, T_s=1.0)
@@ -33,12 +37,14 @@ def _p(w):
 
 @pytest.fixture(scope="module")
 def soft():
-    return studies.trajectory(build, _tip, T1, ts=TS, max_steps=MAX_STEPS, throw=False)
+    return studies.trajectory(
+        build, _tip, T1, ts=TS, max_steps=MAX_STEPS, throw=False, solver=SOLVER
+    )
 
 
 @pytest.fixture(scope="module")
 def hard():
-    return studies.trajectory(build, _tip, T1, ts=TS, max_steps=MAX_STEPS)
+    return studies.trajectory(build, _tip, T1, ts=TS, max_steps=MAX_STEPS, solver=SOLVER)
 
 
 def _loss_soft(f):
@@ -73,7 +79,7 @@ def test_vmapped_gradient_over_a_failing_and_a_passing_member(soft):
     loss = _loss_soft(soft)
     g = jax.vmap(jax.grad(loss))({"omega_s": jnp.array([FAST, SLOW])})["omega_s"]
     g = np.asarray(g)
-    assert np.isnan(g[0])
+    assert np.isnan(g[0]) and np.isfinite(g[1])
     # its unbatched gradient, to the round-off by which batched arithmetic differs
     # (measured 6e-15 relative; the NaN member does not leak into it)
     np.testing.assert_allclose(g[1], float(jax.grad(loss)(_p(SLOW))["omega_s"]), rtol=1e-12)
