@@ -16,7 +16,7 @@ second, warm call in the same process. `--manipulator K:DT` runs K frames with t
 `--exudyn K`: the manipulator on K frames in process against Exudyn's geometrically exact
 beam (benchmarks/exudyn_models.py, its settings printed), both in one fresh process, each
 run `--repeats` times after a first (compiling) call, medians: jflex's warm `simulate`
-(the initial static equilibrium solved once before) against Exudyn's `SolveDynamic` (its
+alone (the initial static equilibrium solved once before) against Exudyn's `SolveDynamic` (its
 static equilibrium is in its build), each with the largest error of tip_y_b and tip_z_b
 against the reference (maximum and RMSE, [m], the Exudyn table's measure), wall and cpu
 time (the cpu time does not count waiting for a core on a shared machine). The matched
@@ -37,21 +37,34 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 EXAMPLES = {"spin-up": ("tip_transverse", 5), "spatial-manipulator": ("tip_magnitude", 2)}
 
 
-def child(example: str, frames: int, step: float | None = None) -> dict:
-    start = time.perf_counter()
+def _setup(example: str, frames: int, step: float | None):
+    """The example on `frames` frames, on its default element count rounded up to a
+    multiple of k (equal pieces), its initial state, the reference and the example's solver
+    (as `jflex run`; `step` [s] instead of the example's)."""
     import numpy as np
 
     import jflex
     from jflex.runner.settings import example_step, make_solver
 
     ex = jflex.examples.get_example(example)
-    column, default_elements = EXAMPLES[example]
+    default_elements = EXAMPLES[example][1]
     data = np.genfromtxt(jflex.examples.reference_dir() / ex.reference, delimiter=",", names=True)
     ref = {k: np.asarray(data[k]) for k in data.dtype.names}
-    n = frames * -(-default_elements // frames)  # the default or more, a multiple of k
+    n = frames * -(-default_elements // frames)
     model = ex.build(n_elements=n, frames=frames)
     y0 = ex.initial_state(model)
-    solver = make_solver(ex.solver, step=step or example_step(ex, ex.solver))  # as `jflex run`
+    step = step or example_step(ex, ex.solver)
+    return ex, ref, n, model, y0, step, make_solver(ex.solver, step=step)
+
+
+def child(example: str, frames: int, step: float | None = None) -> dict:
+    start = time.perf_counter()
+    import numpy as np
+
+    import jflex
+
+    ex, ref, n, model, y0, _, solver = _setup(example, frames, step)
+    column = EXAMPLES[example][0]
     calls = []
     for _ in range(2):
         t = time.perf_counter()
@@ -86,6 +99,7 @@ def _tip_errors(ref, t, y_b, z_b) -> tuple[float, float]:
 
 
 def exudyn_child(frames: int, configs: list[tuple[int, int]], repeats: int) -> dict:
+    import jax
     import numpy as np
 
     import jflex
@@ -93,23 +107,16 @@ def exudyn_child(frames: int, configs: list[tuple[int, int]], repeats: int) -> d
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import exudyn_models
 
-    from jflex.runner.settings import example_step, make_solver
-
-    ex = jflex.examples.get_example("spatial-manipulator")
-    data = np.genfromtxt(jflex.examples.reference_dir() / ex.reference, delimiter=",", names=True)
-    ref = {k: np.asarray(data[k]) for k in data.dtype.names}
-    n = frames * -(-2 // frames)
-    model = ex.build(n_elements=n, frames=frames)
-    y0 = ex.initial_state(model)
-    step = example_step(ex, ex.solver)
-    solver = make_solver(ex.solver, step=step)
+    ex, ref, n, model, y0, _, solver = _setup("spatial-manipulator", frames, None)
+    step = float(solver.dt)
     times, cpus = [], []
     for _ in range(repeats + 1):
         t, c = time.perf_counter(), time.process_time()
         sol = jflex.simulate(model, ex.t1, ts=ref["t"], y0=y0, solver=solver)
-        out = {k: np.asarray(v) for k, v in ex.outputs(sol).items()}
+        jax.block_until_ready(sol.q)
         times.append(time.perf_counter() - t)
         cpus.append(time.process_time() - c)
+    out = {k: np.asarray(v) for k, v in ex.outputs(sol).items()}
     mine = _tip_errors(ref, ref["t"], out["tip_y_b"], out["tip_z_b"])
     rows = []
     for ne, ns in configs:
@@ -158,7 +165,8 @@ def exudyn_comparison(frames: int, configs: list[tuple[int, int]], repeats: int)
         " tip_z_b against the reference (largest of the two) [m]"
     )
     print(
-        f"jflex {r['frames']} frames, {r['elements']} el., the example's generalized-alpha: "
+        f"jflex {r['frames']} frames, {r['elements']} el., the example's generalized-alpha "
+        f"({r['step']} s steps): "
         f"{r['warm_s']:.2f} s wall, {r['cpu_s']:.2f} s cpu, max err {r['max_err']:.2e}, "
         f"RMSE {r['rmse']:.2e}"
     )
@@ -186,6 +194,12 @@ def exudyn_comparison(frames: int, configs: list[tuple[int, int]], repeats: int)
         )
 
 
+def _config(text: str) -> tuple[int, int]:
+    """An Exudyn run "EL:STEPS"."""
+    elements, steps = text.split(":")
+    return int(elements), int(steps)
+
+
 def _case(text: str) -> tuple[int, float | None]:
     k, _, step = text.partition(":")
     return int(k), float(step) if step else None
@@ -203,7 +217,16 @@ def main():
     p.add_argument(
         "--exudyn-configs",
         nargs="*",
-        default=["16:1500", "20:2500", "24:2000", "24:2500", "28:2500", "32:2500", "32:3000"],
+        type=_config,
+        default=[
+            (16, 1500),
+            (20, 2500),
+            (24, 2000),
+            (24, 2500),
+            (28, 2500),
+            (32, 2500),
+            (32, 3000),
+        ],
         metavar="EL:STEPS",
     )
     p.add_argument("--repeats", type=int, default=3)
@@ -214,11 +237,9 @@ def main():
         step = float(a.child[2]) if a.child[2] != "default" else None
         print(json.dumps(child(a.child[0], int(a.child[1]), step)))
         return
-    configs = [tuple(int(v) for v in c.split(":")) for c in a.exudyn_configs]
     if a.exudyn_child:
         k, repeats, *cfg = a.exudyn_child
-        cfg = [tuple(int(v) for v in c.split(":")) for c in cfg]
-        print(json.dumps(exudyn_child(int(k), cfg, int(repeats))))
+        print(json.dumps(exudyn_child(int(k), [_config(c) for c in cfg], int(repeats))))
         return
     print("example, frames, elements, peak error [% of ref. peak], RMSE [%], whole job [s],")
     print("first simulate (compile included) [s], warm simulate [s]; fresh process each")
@@ -242,7 +263,7 @@ def main():
                 flush=True,
             )
     if a.exudyn:
-        exudyn_comparison(a.exudyn, configs, a.repeats)
+        exudyn_comparison(a.exudyn, a.exudyn_configs, a.repeats)
 
 
 if __name__ == "__main__":

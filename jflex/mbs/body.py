@@ -566,6 +566,8 @@ class FlexibleBody(AbstractBody):
         return tuple(int(n) for n in substructure.node_offsets(self.pieces())[1:])
 
     def one_frame_deflection(self, q_f):
+        """Largest nodal elastic translation / length over the states (numpy; the nodal
+        coordinates as :meth:`jflex.fem.Beam.nodal` places them); None with several frames."""
         if self.frames != 1:
             return None
         beam = self.beam

@@ -70,6 +70,9 @@ class GeneralizedAlpha(AbstractIntegrator):
     - `dt`: the step [s] (fixed steps), or the initial step (adaptive).
     - `adaptive`: control the step with the local error estimate
       ``h^2 (beta - 1/6) (a_{n+1} - a_n)`` of the positions against `rtol`, `atol`.
+      Derivatives are those of the steps taken (the step control is not differentiated;
+      central differences, which also move the steps, differ at the level of the local
+      error).
     - `dt_min`, `dt_max`: bounds of the adaptive step [s].
     - `newton_rtol`, `newton_atol`, `newton_max_steps`: Newton stops when its correction
       of (q_ddot, lambda) is below `newton_atol + newton_rtol |x|` (the residual itself has

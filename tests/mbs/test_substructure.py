@@ -214,7 +214,7 @@ def test_advice_for_a_single_frame_past_its_range():
     q = jnp.zeros((3, model.n_coords))
     tip = model.topology.elastic_slices[1][0] + 6 + 1  # node 2, v
     assert monitors.frames_advice(model, q.at[1, tip].set(0.05 * 10.0)) == []
-    (advice,) = monitors.frames_advice(model, q.at[1, tip].set(0.23 * 10.0).at[2, 0].set(jnp.inf))
+    (advice,) = monitors.frames_advice(model, q.at[1, tip].set(0.23 * 10.0).at[2, tip].set(jnp.inf))
     assert "beam 'beam' deflected by 23 % of its length" in advice
     assert "~4.4 % error" in advice and "frames=3" in advice
     two = jflex.examples.spin_up_beam(n_elements=2, frames=2)

@@ -75,6 +75,20 @@ def test_failed_run_gives_inf_outputs_and_a_nan_gradient(soft, hard):
     assert float(g) == float(g_ref)
 
 
+def test_failed_run_gives_a_nan_gradient_through_diffrax():
+    """The same marking on the default route (diffrax's Kvaerno5; 60 steps are too few for
+    the fast spin-up, enough for the slow one): the cotangent sent into the failed run is
+    exactly zero (a NaN one would stop diffrax's linear solves with an error), so the
+    gradient comes back NaN, and a passing run's is finite."""
+    f = studies.trajectory(build, _tip, T1, ts=TS, max_steps=60, throw=False)
+    assert int(f(_p(FAST))[1]) == result_code("max_steps_reached")
+    assert int(f(_p(SLOW))[1]) == result_code("successful")
+    grad = jax.jit(jax.grad(_loss_soft(f)))
+    assert np.isnan(float(grad(_p(FAST))["omega_s"]))
+    g = float(grad(_p(SLOW))["omega_s"])
+    assert np.isfinite(g) and g != 0.0
+
+
 def test_vmapped_gradient_over_a_failing_and_a_passing_member(soft):
     loss = _loss_soft(soft)
     g = jax.vmap(jax.grad(loss))({"omega_s": jnp.array([FAST, SLOW])})["omega_s"]
