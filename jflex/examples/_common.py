@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from .. import mbs
 from ..fem import Beam, BeamSection
 
 BEAM_DOCS = dict(
@@ -28,6 +29,12 @@ BEAM_DOCS = dict(
         "floating frames carrying the beam, each on its share of the elements (1: the "
         "paper's FFR beam; more for large deflections)",
         "count",
+    ),
+    modes=(
+        "",
+        "reduce the beam to its lowest normal modes on one floating frame (mbs.ModalBody; "
+        "0: the nodal beam)",
+        "count0",
     ),
     formulation=("", "'nonlinear' (foreshortening) or 'linear'"),
     rotary_inertia=("", "Rayleigh (True) or Euler-Bernoulli (False) beam"),
@@ -76,3 +83,17 @@ def make_beam(
         damping_mass=damping_mass,
         damping_stiffness=damping_stiffness,
     )
+
+
+def beam_body(name: str, beam: Beam, *, frames: int = 1, modes: int = 0, **markers):
+    """The body of an example's beam: nodal on `frames` floating frames
+    (:class:`jflex.mbs.FlexibleBody`), or reduced to its `modes` lowest normal modes
+    (:class:`jflex.mbs.ModalBody`, one frame) where `modes` > 0; `markers` as both take."""
+    if modes:
+        if frames != 1:
+            raise ValueError(
+                f"body {name!r}: modes={modes} reduces the beam on one floating frame; "
+                f"it cannot be combined with frames={frames}"
+            )
+        return mbs.ModalBody(name, beam, modes, **markers)
+    return mbs.FlexibleBody(name, beam, frames=frames, **markers)

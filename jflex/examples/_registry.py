@@ -33,6 +33,7 @@ DOMAINS = {
     "positive": "> 0",
     "nonnegative": ">= 0",
     "count": "integer >= 1",
+    "count0": "integer >= 0",
     "poisson": "-1 < nu < 0.5",
 }
 
@@ -42,9 +43,10 @@ def check_domain(who: str, name: str, value, domain: str | None) -> None:
     (traced values pass: they are checked where the study starts)."""
     if domain is None or value is None:
         return
-    if domain == "count":
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-            raise ValueError(f"{who} {name} must be an integer >= 1, got {value!r}")
+    if domain in ("count", "count0"):
+        low = 1 if domain == "count" else 0
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+            raise ValueError(f"{who} {name} must be an integer >= {low}, got {value!r}")
         return
     if domain == "poisson":
         check_value(who, name, value)

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 
 from .. import mbs
 from ..solvers.static import static_equilibrium
-from ._common import BEAM_DOCS, make_beam
+from ._common import BEAM_DOCS, beam_body, make_beam
 from ._registry import Example, param_docs, register
 
 _DOCS = dict(
@@ -48,6 +48,7 @@ def spatial_manipulator(
     smoothing=0.0,
     n_elements=2,
     frames=1,
+    modes=0,
     formulation="nonlinear",
     rotary_inertia=True,
     damping_mass=0.0,
@@ -78,7 +79,7 @@ def spatial_manipulator(
     beta = mbs.RateSteps((float(t_beta),), omega_beta, smoothing=float(smoothing))
     bodies = [
         mbs.RigidBody("hub", mass=0.0, markers={"rim": mbs.Frame((hub_radius, 0.0, 0.0))}),
-        mbs.FlexibleBody("beam", beam, frames=frames),
+        beam_body("beam", beam, frames=frames, modes=modes),
         mbs.RigidBody("tip_mass", mass=tip_mass),
     ]
     joints = [

@@ -7,7 +7,7 @@ import inspect
 import jax.numpy as jnp
 
 from .. import mbs
-from ._common import BEAM_DOCS, make_beam
+from ._common import BEAM_DOCS, beam_body, make_beam
 from ._registry import Example, param_docs, register
 
 _DOCS = dict(
@@ -38,6 +38,7 @@ def spin_up_beam(
     gravity=0.0,
     n_elements=5,
     frames=1,
+    modes=0,
     formulation="nonlinear",
     rotary_inertia=True,
     damping_mass=0.0,
@@ -66,7 +67,7 @@ def spin_up_beam(
     )
     bodies = [
         mbs.RigidBody("hub", mass=0.0, markers={"rim": mbs.Frame((hub_radius, 0.0, 0.0))}),
-        mbs.FlexibleBody("beam", beam, frames=frames),
+        beam_body("beam", beam, frames=frames, modes=modes),
     ]
     joints = [
         mbs.Revolute("hub", "ground", "hub", axis=(0, 0, 1), driver=mbs.SpinUp(omega_s, T_s)),

@@ -19,4 +19,5 @@ from .joint import Revolute as Revolute
 from .joint import Spherical as Spherical
 from .joint import Universal as Universal
 from .marker import Frame as Frame
+from .modal import ModalBody as ModalBody
 from .model import Model as Model

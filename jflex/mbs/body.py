@@ -579,9 +579,7 @@ class FlexibleBody(AbstractBody):
 
     def point_fraction(self, x):
         """x / L of the centre-line point x [m] (None: the tip, 1)."""
-        frac = 1.0 if x is None else float(x) / float(self.beam.length)
-        self.beam.locate(frac)
-        return frac
+        return beam_point_fraction(self.beam, x)
 
     def elastic_displacement(self, q_f, fraction):
         """u_G(x) - (x, 0, 0) of the centre-line point x = fraction * L, foreshortening
@@ -596,6 +594,22 @@ class FlexibleBody(AbstractBody):
         return substructure.centre_line(self.pieces(), q_f, per_element)
 
     def centre_line_deflection(self, q_f, per_element):
-        fr = jnp.asarray(self.beam.centerline_fractions(per_element))
-        x = jnp.stack([fr * self.beam.length, 0 * fr, 0 * fr], 1)
-        return jnp.linalg.norm(self.centre_line(q_f, per_element) - x, axis=1)
+        return centre_line_deflection(self.beam, self.centre_line(q_f, per_element), per_element)
+
+
+def beam_point_fraction(beam: Beam, x: float | None) -> float:
+    """x / L (static) of the centre-line point x [m] of `beam` (None: the tip, 1); raises
+    for a point outside it."""
+    frac = 1.0 if x is None else float(x) / float(beam.length)
+    beam.locate(frac)
+    return frac
+
+
+def centre_line_deflection(
+    beam: Beam, line: Float[Array, "P 3"], per_element: int
+) -> Float[Array, " P"]:
+    """Distance [m] (P,) of each point of a drawn centre line (at
+    :meth:`jflex.fem.Beam.centerline_fractions`) from its undeformed place on x."""
+    fr = jnp.asarray(beam.centerline_fractions(per_element))
+    x = jnp.stack([fr * beam.length, 0 * fr, 0 * fr], 1)
+    return jnp.linalg.norm(line - x, axis=1)

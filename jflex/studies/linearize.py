@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Complex, Float
 
+from ..fem.reduction import normal_modes
 from ..mbs import assemble
 from ..mbs.model import Model
 from ..solvers.static import static_equilibrium
@@ -92,12 +93,7 @@ def modes(lin: Linearization, n_modes: int | None = None, *, gyroscopic: bool = 
     n = M.shape[0]
     m = n if n_modes is None else int(n_modes)
     if not gyroscopic:
-        L = jnp.linalg.cholesky(M)
-        Ks = 0.5 * (K + K.T)
-        X = jax.scipy.linalg.solve_triangular(L, Ks, lower=True)
-        S = jax.scipy.linalg.solve_triangular(L, X.T, lower=True)
-        w2, V = jnp.linalg.eigh(0.5 * (S + S.T))
-        phi = jax.scipy.linalg.solve_triangular(L.T, V, lower=False)
+        w2, phi = normal_modes(M, K)
         w = jnp.sign(w2) * jnp.sqrt(jnp.abs(w2))
         return Modes(w[:m], jnp.zeros(m), phi[:, :m])
     Minv = jnp.linalg.inv(M)

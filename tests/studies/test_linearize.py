@@ -30,19 +30,21 @@ E = RHO * AREA / I2  # EI / (rho A) = 1 m^4/s^2 with L = 1 m: mu = Omega, w_bar 
 T_LIN = 2.0  # the spin-up (T_s = 1 s) is over: constant rate
 
 
+_BEAM_KW = dict(
+    length=1.0,
+    area=AREA,
+    density=RHO,
+    second_moment=I2,
+    youngs_modulus=E,
+    shear_modulus=E / 2.6,
+    T_s=1.0,
+    n_elements=6,
+    rotary_inertia=False,
+)
+
+
 def _beam(omega):
-    return spin_up_beam(
-        length=1.0,
-        area=AREA,
-        density=RHO,
-        second_moment=I2,
-        youngs_modulus=E,
-        shear_modulus=E / 2.6,
-        omega_s=omega,
-        T_s=1.0,
-        n_elements=6,
-        rotary_inertia=False,
-    )
+    return spin_up_beam(omega_s=omega, **_BEAM_KW)
 
 
 @pytest.fixture(scope="module")
@@ -111,3 +113,33 @@ def test_gyroscopic_and_symmetric_problems_agree_without_coriolis_coupling(diagr
         assert np.min(np.abs(ws - wf)) < 1e-6 * wf
     assert np.all(np.asarray(diagram.damping_ratios) == pytest.approx(0.0, abs=1e-8))
     assert jnp.all(jnp.isfinite(sym.shapes))
+
+
+def _flap_frequencies(build, n_modes):
+    """The first three flapwise frequencies at every speed of MU, shapes mapped to the
+    beam's nodal coordinates (through the reduced body's basis if it has one)."""
+    d = campbell(build, MU, n_modes, t=T_LIN)
+    model = build(1.0)
+    body = model.bodies[1]
+    idx = np.array([i for i, n in enumerate(model.coordinate_names()) if n.startswith("beam.")])
+    V = np.asarray(d.shapes)[..., idx, :]
+    if hasattr(body, "basis"):
+        V = np.einsum("nm,smk->snk", np.asarray(body.basis), V)
+    kept = np.asarray(body.beam.kept)
+    energy = lambda dof: (np.abs(V[..., kept % 6 == dof, :]) ** 2).sum(-2)
+    flap = energy(2) > energy(1)
+    w = np.asarray(d.frequencies)
+    return np.stack([w[0][::2][:3]] + [w[k][flap[k]][:3] for k in range(1, len(MU))])
+
+
+def test_reduced_body_keeps_the_flapwise_frequencies():
+    """Issue 20: the beam on its 6 lowest modes (3 flapwise, 3 chordwise; jflex.mbs.
+    ModalBody with the projected foreshortening) against the nodal beam: the first three
+    flapwise frequencies within 0.5 % at every speed (measured at most 0.26 %, at mu = 10:
+    the stiffened modes are mixtures of more non-rotating modes than the basis holds; 10
+    modes: 0.02 %)."""
+    nodal = _flap_frequencies(_beam, 8)
+    np.testing.assert_allclose(nodal[:, 0], FLAP_1, rtol=3e-4)  # the table's nodal beam
+    reduced = _flap_frequencies(lambda w: spin_up_beam(**{**_BEAM_KW, "omega_s": w, "modes": 6}), 6)
+    np.testing.assert_allclose(reduced, nodal, rtol=5e-3)
+    assert np.all(np.diff(reduced[:, 0]) > 0)  # stiffening: the frequencies rise with speed

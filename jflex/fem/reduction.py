@@ -1,0 +1,96 @@
+"""Model order reduction of an elastic body's (M, K): normal modes and Craig-Bampton.
+
+A reduction is a basis T (nf, m) of the elastic coordinates, ``q_f = T eta``. Two bases:
+
+- free-interface normal modes: the m lowest solutions of ``K phi = w^2 M phi`` (the body's
+  own reference condition holds its frame, e.g. a cantilever's clamped root), mass
+  normalised;
+- Craig-Bampton: the m lowest fixed-interface normal modes (the interface coordinates
+  held at zero as well) and one static constraint mode per interface coordinate (unit
+  value there, the rest of the body in static equilibrium: ``-K_ii^-1 K_ib``). Its
+  coordinates are the modal amplitudes followed by the interface coordinates themselves.
+
+Everything is jnp (differentiable in M and K: eigenvectors included, for distinct
+eigenvalues); the index sets are static.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+import numpy as np
+from jaxtyping import Array, Float
+
+METHODS = ("free", "craig-bampton")
+
+
+def normal_modes(
+    M: Float[Array, "n n"], K: Float[Array, "n n"]
+) -> tuple[Float[Array, " n"], Float[Array, "n n"]]:
+    """All solutions of ``K phi = w^2 M phi`` (M positive definite): ``(w^2, Phi)``, w^2
+    ascending [rad^2/s^2], Phi (n, n) mass-normalised columns (``Phi^T M Phi = I``)."""
+    L = jnp.linalg.cholesky(0.5 * (M + M.T))
+    X = jsl.solve_triangular(L, 0.5 * (K + K.T), lower=True)
+    S = jsl.solve_triangular(L, X.T, lower=True)
+    lam, V = jnp.linalg.eigh(0.5 * (S + S.T))
+    return lam, jsl.solve_triangular(L.T, V, lower=False)
+
+
+def free_interface_basis(
+    M: Float[Array, "n n"], K: Float[Array, "n n"], n_modes: int
+) -> Float[Array, "n m"]:
+    """The `n_modes` lowest mass-normalised normal modes (n, n_modes)."""
+    return normal_modes(M, K)[1][:, :n_modes]
+
+
+def craig_bampton_basis(
+    M: Float[Array, "n n"], K: Float[Array, "n n"], interface: Sequence[int], n_modes: int
+) -> Float[Array, "n k"]:
+    """Craig-Bampton basis (n, n_modes + len(interface)): fixed-interface normal modes,
+    then the static constraint modes of the `interface` coordinates (static indices)."""
+    n = M.shape[0]
+    b = np.asarray(sorted(set(int(i) for i in interface)), dtype=int)
+    i = np.setdiff1d(np.arange(n), b)
+    Kii, Kib = K[np.ix_(i, i)], K[np.ix_(i, b)]
+    phi = free_interface_basis(M[np.ix_(i, i)], Kii, n_modes)
+    psi = -jnp.linalg.solve(0.5 * (Kii + Kii.T), Kib)
+    T = jnp.zeros((n, n_modes + b.size), dtype=M.dtype)
+    T = T.at[i, :n_modes].set(phi).at[i, n_modes:].set(psi)
+    return T.at[b, n_modes + np.arange(b.size)].set(1.0)
+
+
+class ModeReport(eqx.Module):
+    """What the normal modes of a reduced body capture: `frequencies` [Hz] (m,),
+    `effective_mass` [kg] (m, 3) in the body frame's x, y, z (``(Nbar phi)^2`` of the
+    mass-normalised mode phi, ``Nbar = sum w N`` the translation coupling of the FFR mass
+    matrix) and `mass` [kg] the body's mass. Over all modes of a body, the effective masses
+    add up to what its reference condition leaves free to move."""
+
+    frequencies: Float[Array, " m"]
+    effective_mass: Float[Array, "m 3"]
+    mass: Float[Array, ""]
+
+    def table(self) -> str:
+        """A text table: mode, frequency [Hz], effective mass in x, y, z [% of the mass]."""
+        f = np.asarray(self.frequencies)
+        em = 100.0 * np.asarray(self.effective_mass) / float(self.mass)
+        lines = ["mode  frequency [Hz]  eff. mass x [%]    y [%]    z [%]"]
+        for k in range(f.size):
+            x, y, z = em[k]
+            lines.append(f"{k + 1:4d}  {f[k]:14.5g}  {x:15.2f} {y:8.2f} {z:8.2f}")
+        x, y, z = em.sum(axis=0)
+        lines.append(f"{'sum':>4}  {'':14}  {x:15.2f} {y:8.2f} {z:8.2f}")
+        return "\n".join(lines)
+
+
+def mode_report(
+    M: Float[Array, "m m"], K: Float[Array, "m m"], Nbar: Float[Array, "3 m"], mass
+) -> ModeReport:
+    """:class:`ModeReport` of a reduced body from its reduced mass and stiffness (m, m) and
+    its translation coupling Nbar (3, m) at the undeformed state."""
+    lam, Phi = normal_modes(M, K)
+    freq = jnp.sqrt(jnp.maximum(lam, 0.0)) / (2.0 * jnp.pi)
+    return ModeReport(freq, (Nbar @ Phi).T ** 2, jnp.asarray(mass))

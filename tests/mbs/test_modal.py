@@ -1,0 +1,226 @@
+"""The reduced flexible body (jflex.mbs.ModalBody).
+
+With every mode kept, the basis T is square and invertible, so the body is the nodal beam
+(jflex.mbs.FlexibleBody) in other coordinates: its terms must be the nodal terms projected,
+T_b^T M T_b and T_b^T Q with T_b = diag(I_6, T), to round-off. The two sides are computed
+independently (element-level sums of jflex.fem.structured against the Gram of the mass
+points' features), at a large random state, for both formulations and on unequal elements.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from helpers import arrays, fat_beam, rel_err
+
+import jflex
+from jflex import geometry, mbs, studies
+from jflex._math import rotvec
+from jflex.examples import spin_up_beam
+from jflex.solvers import GeneralizedAlpha
+
+
+def _state(body, seed=0):
+    rng = np.random.default_rng(seed)
+    n = body.n_coords
+    eta = jnp.asarray(rng.normal(size=n)) * 0.2 / np.sqrt(n)
+    return eta, jnp.asarray(rng.normal(size=n))
+
+
+def _projection(T):
+    n = T.shape[0]
+    Tb = jnp.zeros((6 + n, 6 + T.shape[1])).at[:6, :6].set(jnp.eye(6))
+    return Tb.at[6:, 6:].set(T)
+
+
+@eqx.filter_jit
+def _both(nodal, modal, eta, eta_dot):
+    A = rotvec(jnp.asarray([0.3, -0.5, 0.2]))
+    omega, g = jnp.asarray([0.4, -1.1, 0.7]), jnp.asarray([0.0, 0.0, -9.81])
+    T = modal.basis
+    q, qd = T @ eta, T @ eta_dot
+    Tb = _projection(T)
+    v = jnp.concatenate([jnp.asarray([0.1, 0.2, -0.3]), omega, qd])
+    v_m = jnp.concatenate([v[:6], eta_dot])
+    a_m = jnp.linspace(-1.0, 1.0, 6 + eta.size)
+    f = jnp.asarray([1.0, -2.0, 0.5])
+    pairs = {
+        "terms M": (
+            Tb.T @ nodal.terms(A, omega, q, qd, g)[0] @ Tb,
+            modal.terms(A, omega, eta, eta_dot, g)[0],
+        ),
+        "terms Q": (
+            Tb.T @ nodal.terms(A, omega, q, qd, g)[1],
+            modal.terms(A, omega, eta, eta_dot, g)[1],
+        ),
+        "dynamic force": (
+            Tb.T @ nodal.dynamic_force(A, v, Tb @ a_m, q, g),
+            modal.dynamic_force(A, v_m, a_m, eta, g),
+        ),
+        "marker force": (
+            Tb.T @ nodal.marker_force(A, f, q, "mid"),
+            modal.marker_force(A, f, eta, "mid"),
+        ),
+        "marker frame": (
+            jnp.concatenate([x.ravel() for x in nodal.marker_frame(q, "mid")]),
+            jnp.concatenate([x.ravel() for x in modal.marker_frame(eta, "mid")]),
+        ),
+        "strain energy": (nodal.strain_energy(q), modal.strain_energy(eta)),
+        "tip": (nodal.elastic_displacement(q, 1.0), modal.elastic_displacement(eta, 1.0)),
+        "deformation ratio": (nodal.deformation_ratio(q), modal.deformation_ratio(eta)),
+        "stiffening ratio": (nodal.stiffening_ratio(q), modal.stiffening_ratio(eta)),
+    }
+    return pairs
+
+
+@pytest.mark.parametrize("formulation", ["nonlinear", "linear"])
+@pytest.mark.parametrize("method", ["free", "craig-bampton"])
+def test_every_mode_kept_is_the_nodal_beam_projected(formulation, method):
+    beam = fat_beam(3, formulation=formulation, damping_mass=0.3, damping_stiffness=0.02)
+    fractions = {"mid": 0.4}
+    nodal = mbs.FlexibleBody("b", beam, fractions=fractions).with_constants()
+    if method == "free":
+        modal = mbs.ModalBody("b", beam, beam.n_coords, fractions=fractions)
+    else:
+        modal = mbs.ModalBody(
+            "b",
+            beam,
+            beam.n_coords - 6,
+            method="craig-bampton",
+            interface=("tip",),
+            fractions=fractions,
+        )
+        assert modal.elastic_coordinate_names()[-6:] == (
+            "node3.u",
+            "node3.v",
+            "node3.w",
+            "node3.theta_x",
+            "node3.theta_y",
+            "node3.theta_z",
+        )
+    assert modal.n_coords == beam.n_coords
+    eta, eta_dot = _state(modal)
+    for name, (ref, got) in _both(nodal, modal, eta, eta_dot).items():
+        if name == "stiffening ratio" and formulation == "nonlinear":
+            assert float(got) == 0.0
+            continue
+        assert rel_err(got, ref) < 1e-11, name
+
+
+def test_a_few_modes_keep_the_lowest_frequencies():
+    """Rayleigh-Ritz with the exact lowest modes: the reduced body's frequencies are the
+    nodal beam's lowest ones, and its report says so."""
+    beam = fat_beam(4)
+    full = mbs.ModalBody("b", beam, beam.n_coords).mode_report()
+    few = mbs.ModalBody("b", beam, 4).mode_report()
+    np.testing.assert_allclose(few.frequencies, full.frequencies[:4], rtol=1e-10)
+    picked = mbs.ModalBody("b", beam, (2, 5)).mode_report()
+    np.testing.assert_allclose(picked.frequencies, full.frequencies[np.array([1, 4])], rtol=1e-10)
+    assert mbs.ModalBody("b", beam, (2, 5)).elastic_coordinate_names() == ("mode2", "mode5")
+
+
+def test_modal_body_errors_name_the_body():
+    beam = fat_beam(2)
+    with pytest.raises(ValueError, match="modal body 'b': modes must be >= 1"):
+        mbs.ModalBody("b", beam, 0)
+    with pytest.raises(ValueError, match="modal body 'b': mode 13 asked for, but the beam's 12"):
+        mbs.ModalBody("b", beam, 13)
+    with pytest.raises(ValueError, match="modal body 'b': modes must be distinct"):
+        mbs.ModalBody("b", beam, (1, 1))
+    with pytest.raises(ValueError, match="unknown method 'guyan'"):
+        mbs.ModalBody("b", beam, 2, method="guyan")
+    with pytest.raises(ValueError, match="needs interface"):
+        mbs.ModalBody("b", beam, 2, method="craig-bampton")
+    with pytest.raises(ValueError, match="an interface is for method='craig-bampton'"):
+        mbs.ModalBody("b", beam, 2, interface=("tip",))
+    with pytest.raises(ValueError, match="interface marker 'mid' .* is not at a node"):
+        mbs.ModalBody(
+            "b", beam, 2, method="craig-bampton", interface=("mid",), fractions={"mid": 0.5}
+        )
+    with pytest.raises(ValueError, match="interface marker 'elbow' is not one of its markers"):
+        mbs.ModalBody("b", beam, 2, method="craig-bampton", interface=("elbow",))
+    with pytest.raises(ValueError, match="marker b.far at x = 9.0 m lies outside"):
+        mbs.ModalBody("b", beam, 2, markers={"far": 9.0})
+    with pytest.raises(
+        ValueError, match="body 'beam': modes=2 .* cannot be combined with frames=2"
+    ):
+        spin_up_beam(n_elements=4, frames=2, modes=2)
+
+
+@pytest.fixture(scope="module")
+def reduced_run():
+    """The spin-up beam (10 elements) on its 6 lowest modes and nodal, over the first 4 s
+    of a 6 s spin-up to 4 rad/s."""
+    solver = GeneralizedAlpha(dt=0.01)
+    ts = np.linspace(0.0, 4.0, 41)
+    kw = dict(n_elements=10, omega_s=4.0, T_s=6.0)
+    return {
+        m: jflex.simulate(spin_up_beam(modes=m, **kw), 4.0, ts=ts, solver=solver) for m in (0, 6)
+    }
+
+
+def test_the_reduced_body_runs_with_the_outputs_of_a_beam(reduced_run, tmp_path):
+    """Outputs, energies, the animation's frames and VTK see the reduced body as a beam:
+    its tip follows the nodal beam's (6 modes of 60 coordinates: within 0.5 % of the
+    peak, the truncation's size)."""
+    nodal, modal = reduced_run[0], reduced_run[6]
+    d0, d6 = (np.asarray(s.tip_deflection("beam")) for s in (nodal, modal))
+    peak = np.abs(d0[:, 1]).max()
+    assert peak > 0.05
+    assert np.abs(d6[:, 1] - d0[:, 1]).max() < 5e-3 * peak
+    for energy in ("kinetic_energy", "strain_energy"):
+        e0, e6 = (np.asarray(getattr(s, energy)()) for s in (nodal, modal))
+        assert np.abs(e6 - e0).max() < 1e-2 * np.abs(e0).max(), energy
+    fr = geometry.solution_frames(modal)
+    line0 = geometry.solution_frames(nodal).beams["beam"]
+    np.testing.assert_allclose(fr.beams["beam"], line0, atol=5e-3 * peak)
+    from jflex.vtk import write_vtk
+
+    write_vtk(tmp_path / "m.pvd", fr)
+    assert len(list((tmp_path / "m_vtk").glob("*.vtu"))) == 41
+
+
+# the stiff spin-up beam (3 m, 4 elements, unequal bending stiffnesses: distinct
+# frequencies) on its 3 lowest modes, over 0.5 s of a 1 s spin-up
+GRAD_P = {"youngs_modulus": 7e10, "density": 3000.0, "second_moment_z": 3e-6}
+
+
+def test_gradients_reach_the_reduction_and_match_central_differences():
+    """jax.jacfwd of the tip's transverse motion in the modulus, the density and a second
+    moment, all three of which move the modes (the eigenvectors), the invariants and the
+    reduced stiffness, against central differences with h = 1e-4. Newton runs to 1e-11 so
+    that the outputs are smooth enough for the difference quotient (as in
+    tests/studies/test_gradients.py); the bound 1e-5 is that file's (truncation ~1e-8)."""
+    solver = GeneralizedAlpha(dt=0.01, newton_rtol=1e-11, newton_atol=1e-11)
+    ts = np.linspace(0.0, 0.5, 6)
+
+    def build(p):
+        return spin_up_beam(
+            length=3.0,
+            area=0.005,
+            second_moment=1.989e-6,
+            n_elements=4,
+            modes=3,
+            omega_s=6.0,
+            T_s=1.0,
+            **p,
+        )
+
+    f = studies.trajectory(
+        build,
+        lambda s: s.tip_deflection("beam")[:, 1],
+        0.5,
+        ts=ts,
+        solver=solver,
+        mode="forward",
+    )
+    p = arrays(GRAD_P)
+    J = jax.jacfwd(f)(p)
+    for k in GRAD_P:
+        dp = 1e-4 * p[k]
+        fd = (
+            np.asarray(f(dict(p, **{k: p[k] + dp}))) - np.asarray(f(dict(p, **{k: p[k] - dp})))
+        ) / (2 * dp)
+        assert np.abs(fd).max() > 0, k
+        assert rel_err(J[k], fd) < 1e-5, k
