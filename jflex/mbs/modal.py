@@ -98,9 +98,6 @@ class ModalBody(AbstractBody):
         self.marker_fractions = FlexibleBody(
             name, beam, markers, fractions=fractions
         ).marker_fractions
-        beam = _with_stiffness(beam)
-        K = beam.stiffness()
-        M = _mass(beam)
         if method == "free":
             if interface:
                 raise ValueError(f"{who} an interface is for method='craig-bampton'")
@@ -116,12 +113,12 @@ class ModalBody(AbstractBody):
                 f"{who} mode {max(sel)} asked for, but the beam's {beam.n_coords} coordinates "
                 f"have {available} {'fixed-interface ' if cb else ''}modes"
             )
-        T = _basis(M, K, sel, cb, available)
+        beam, T, self.invariants = _reduce(beam, sel, cb, available)
         self.name = name
         self.beam = beam
         self.basis = T
-        self.stiffness = 0.5 * (T.T @ K @ T + (T.T @ K @ T).T)
-        self.invariants = _beam_invariants(beam, T)
+        K_r = T.T @ beam.stiffness() @ T
+        self.stiffness = 0.5 * (K_r + K_r.T)
         dof_name = lambda k: f"node{k // N_NODE_DOF}.{_DOF[k % N_NODE_DOF]}"
         kept = np.asarray(beam.kept)
         self.coordinate_names = tuple(f"mode{k}" for k in sel) + tuple(
@@ -260,39 +257,54 @@ class ModalBody(AbstractBody):
         return centre_line_deflection(self.beam, self.centre_line(q_f, per_element), per_element)
 
 
-@eqx.filter_jit
 def _beam_invariants(beam: Beam, T: Float[Array, "nf m"]) -> invariants.ModalInvariants:
-    """The invariants of the beam's quadrature mass points in the coordinates eta of T: the
-    points' positions are exactly quadratic in q_f (the foreshortening), so their value,
-    first and second derivatives at eta = 0 are the whole polynomial."""
+    """The invariants of the beam's quadrature mass points in the coordinates eta of T.
+
+    The points' positions are exactly quadratic in q_f (the foreshortening), so their
+    value X, modes Psi and quadratic term H follow from the positions at a few states by
+    polarisation, in one vmapped evaluation: ``f(0)``, ``f(+-s_a e_a)`` and
+    ``f(s_a e_a + s_b e_b)``, each mode scaled so that its largest coordinate is the beam's
+    length (differences of O(L) positions: round-off ~1e-15 relative)."""
     m = T.shape[1]
-    points = lambda eta: beam.points(T @ eta)
-    zero = jnp.zeros(m, dtype=T.dtype)
-    X = points(zero)
-    Psi = jax.jacfwd(points)(zero)
     quadratic = beam.formulation == "nonlinear"
-    H = jax.jacfwd(jax.jacfwd(lambda eta: points(eta)[:, 0]))(zero) if quadratic else None
+    s = beam.length / jnp.max(jnp.abs(T), axis=0)  # (m,)
+    E = jnp.diag(s)
+    a, b = np.triu_indices(m, 1)
+    states = [jnp.zeros((1, m), dtype=T.dtype), E, -E]
+    if quadratic:
+        states.append(E[a] + E[b])
+    f = jax.vmap(lambda eta: beam.points(T @ eta))(jnp.concatenate(states))  # (S, P, 3)
+    X, plus, minus = f[0], f[1 : m + 1], f[m + 1 : 2 * m + 1]
+    Psi = jnp.moveaxis((plus - minus) / (2.0 * s[:, None, None]), 0, -1)  # (P, 3, m)
+    H = None
+    if quadratic:
+        diag = (plus[..., 0] + minus[..., 0] - 2.0 * X[None, :, 0]) / (s**2)[:, None]  # (m, P)
+        pair = f[2 * m + 1 :, :, 0] - plus[a, :, 0] - plus[b, :, 0] + X[None, :, 0]
+        H = jnp.zeros((m, m) + X.shape[:1], dtype=T.dtype)
+        H = H.at[np.arange(m), np.arange(m)].set(diag)
+        H = H.at[a, b].set(pair / (s[a] * s[b])[:, None])
+        H = H.at[b, a].set(pair / (s[a] * s[b])[:, None])
+        H = jnp.moveaxis(H, -1, 0)  # (P, m, m)
     g = invariants.features(X, Psi, H)
     return invariants.ModalInvariants(invariants.gram(g, beam.point_masses()), m, quadratic)
 
 
 @eqx.filter_jit
-def _with_stiffness(beam: Beam) -> Beam:
-    return beam.with_stiffness()
-
-
-@eqx.filter_jit
-def _mass(beam: Beam) -> Float[Array, "nf nf"]:
-    return beam.inertia(jnp.zeros(beam.n_coords)).M_ff
-
-
-@eqx.filter_jit
-def _basis(M, K, sel: tuple[int, ...], interface: tuple[int, ...], available: int):
-    """The basis (nf, m) of the selected mode numbers (and the interface's constraint
-    modes)."""
+def _reduce(beam: Beam, sel: tuple[int, ...], interface: tuple[int, ...], available: int):
+    """The beam with its stiffness kept, the basis (nf, m) of the selected mode numbers
+    (and the interface's constraint modes) and the invariants in its coordinates: one
+    compiled program."""
+    beam = beam.with_stiffness()
+    # M_ff at rest, sum w N^T N over the mass points (the structured sums of Beam.inertia
+    # give the same to round-off, in a program that takes longer to compile)
+    N = jax.jacfwd(beam.points)(jnp.zeros(beam.n_coords))
+    M = jnp.einsum("p,pia,pib->ab", beam.point_masses(), N, N)
+    K = beam.stiffness()
     idx = np.asarray(sel) - 1
     if not interface:
-        return reduction.free_interface_basis(M, K, available)[:, idx]
-    n = max(sel)
-    T = reduction.craig_bampton_basis(M, K, interface, n)
-    return T[:, np.concatenate([idx, n + np.arange(len(interface))])]
+        T = reduction.free_interface_basis(M, K, available)[:, idx]
+    else:
+        n = max(sel)
+        T = reduction.craig_bampton_basis(M, K, interface, n)
+        T = T[:, np.concatenate([idx, n + np.arange(len(interface))])]
+    return beam, T, _beam_invariants(beam, T)
