@@ -112,6 +112,7 @@ SMALL_EXAMPLES = {
     "spin-up-stiff": {"n_elements": 1},
     "spatial-manipulator": {"n_elements": 1},
     "slider-crank": {"crank_elements": 1, "rod_elements": 1},
+    "solid-link": {"n_elements": 2, "modes": 3},
 }
 NUMERIC_DOMAINS = ("finite", "positive", "nonnegative", "poisson")
 

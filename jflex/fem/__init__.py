@@ -4,6 +4,7 @@
 from . import ffr as ffr
 from . import kinematics as kinematics
 from .beam import Beam as Beam
+from .fe_model import FEModel as FEModel
 from .ffr import BodyInertia as BodyInertia
 from .quadrature import gauss_legendre as gauss_legendre
 from .reference import REFERENCE_CONDITIONS as REFERENCE_CONDITIONS

@@ -16,7 +16,7 @@ coefficient matrix C that depends only on the state, every such sum is
     sum_p w_p (C_a^T g_p)(C_b^T g_p)^T = C_a^T G C_b,      G = sum_p w_p g_p g_p^T (d, d),
 
 so the body's terms need only the Gram G (the standard inertia invariants, all of them,
-including the stiffening ones), computed once, and cost O(d^2 m) a evaluation whatever the
+including the stiffening ones), computed once, and cost O(d^2 m) per evaluation whatever the
 number of points. The result equals the point sums exactly (same algebra, reordered;
 tested against :func:`jflex.fem.ffr.inertia_from_points`). A consistent FE mass matrix
 M = M_s (x) I_3 of translational nodes gives ``G = g^T M_s g`` in the same way.

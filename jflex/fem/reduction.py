@@ -19,10 +19,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 METHODS = ("free", "craig-bampton")
 
@@ -40,22 +41,67 @@ def normal_modes(
 
 
 def free_interface_basis(
-    M: Float[Array, "n n"], K: Float[Array, "n n"], n_modes: int
+    M: Float[Array, "n n"],
+    K: Float[Array, "n n"],
+    n_modes: int,
+    families: Sequence[int] | None = None,
 ) -> Float[Array, "n m"]:
-    """The `n_modes` lowest mass-normalised normal modes (n, n_modes)."""
-    return normal_modes(M, K)[1][:, :n_modes]
+    """The `n_modes` lowest mass-normalised normal modes (n, n_modes).
+
+    `families` (static, (n,)): a label per coordinate of uncoupled groups (M and K have no
+    terms between two groups, e.g. a straight beam's axial, torsion and two bending
+    families). Each group's eigenproblem is solved apart and the modes merged by frequency
+    (ties in the order of the labels), so every mode belongs to one group even where two
+    groups share a frequency; None: one problem."""
+    if families is None:
+        return normal_modes(M, K)[1][:, :n_modes]
+    families = np.asarray(families)
+    lams, cols = [], []
+    for f in np.unique(families):
+        idx = np.flatnonzero(families == f)
+        lam, phi = normal_modes(M[np.ix_(idx, idx)], K[np.ix_(idx, idx)])
+        lams.append(lam)
+        cols.append(jnp.zeros((M.shape[0], idx.size), dtype=M.dtype).at[idx].set(phi))
+    lam, Phi = jnp.concatenate(lams), jnp.concatenate(cols, axis=1)
+    return Phi[
+        :,
+        _merge_order(lam, np.concatenate([np.full(c.shape[1], k) for k, c in enumerate(cols)]))[
+            :n_modes
+        ],
+    ]
+
+
+def _merge_order(lam, label, rtol: float = 1e-8):
+    """Indices sorting `lam` ascending, values within `rtol` of each other counted equal
+    and ordered by `label` (static), then by position."""
+    lam = jax.lax.stop_gradient(lam)
+    tie = jnp.abs(lam[:, None] - lam[None, :]) <= rtol * jnp.maximum(
+        jnp.abs(lam[:, None]), jnp.abs(lam[None, :])
+    )
+    pos = np.arange(lam.size)
+    first = (label[None, :] < label[:, None]) | (
+        (label[None, :] == label[:, None]) & (pos[None, :] < pos[:, None])
+    )
+    before = jnp.where(tie, jnp.asarray(first), lam[None, :] < lam[:, None])
+    return jnp.argsort(jnp.sum(before, axis=1))
 
 
 def craig_bampton_basis(
-    M: Float[Array, "n n"], K: Float[Array, "n n"], interface: Sequence[int], n_modes: int
+    M: Float[Array, "n n"],
+    K: Float[Array, "n n"],
+    interface: Sequence[int],
+    n_modes: int,
+    families: Sequence[int] | None = None,
 ) -> Float[Array, "n k"]:
     """Craig-Bampton basis (n, n_modes + len(interface)): fixed-interface normal modes,
-    then the static constraint modes of the `interface` coordinates (static indices)."""
+    then the static constraint modes of the `interface` coordinates (static indices);
+    `families` as for :func:`free_interface_basis`."""
     n = M.shape[0]
     b = np.asarray(sorted(set(int(i) for i in interface)), dtype=int)
     i = np.setdiff1d(np.arange(n), b)
     Kii, Kib = K[np.ix_(i, i)], K[np.ix_(i, b)]
-    phi = free_interface_basis(M[np.ix_(i, i)], Kii, n_modes)
+    fam = None if families is None else np.asarray(families)[i]
+    phi = free_interface_basis(M[np.ix_(i, i)], Kii, n_modes, fam)
     psi = -jnp.linalg.solve(0.5 * (Kii + Kii.T), Kib)
     T = jnp.zeros((n, n_modes + b.size), dtype=M.dtype)
     T = T.at[i, :n_modes].set(phi).at[i, n_modes:].set(psi)
@@ -87,10 +133,21 @@ class ModeReport(eqx.Module):
 
 
 def mode_report(
-    M: Float[Array, "m m"], K: Float[Array, "m m"], Nbar: Float[Array, "3 m"], mass
+    M: Float[Array, "m m"],
+    K: Float[Array, "m m"],
+    Nbar: Float[Array, "3 m"],
+    mass: Float[ArrayLike, ""],
+    *,
+    normal: bool = False,
 ) -> ModeReport:
     """:class:`ModeReport` of a reduced body from its reduced mass and stiffness (m, m) and
-    its translation coupling Nbar (3, m) at the undeformed state."""
-    lam, Phi = normal_modes(M, K)
+    its translation coupling Nbar (3, m) at the undeformed state. `normal`: the coordinates
+    are already mass-normalised normal modes (M = I, K diagonal; a free-interface basis),
+    reported as they are, in their order (a new eigenproblem would mix modes of equal
+    frequency); otherwise the reduced problem's own modes."""
+    if normal:
+        lam, Phi = jnp.diag(K), jnp.eye(K.shape[0], dtype=K.dtype)
+    else:
+        lam, Phi = normal_modes(M, K)
     freq = jnp.sqrt(jnp.maximum(lam, 0.0)) / (2.0 * jnp.pi)
     return ModeReport(freq, (Nbar @ Phi).T ** 2, jnp.asarray(mass))

@@ -8,6 +8,7 @@ from .body import RigidBody as RigidBody
 from .driver import PointForce as PointForce
 from .driver import RateSteps as RateSteps
 from .driver import SpinUp as SpinUp
+from .fe_body import FEModalBody as FEModalBody
 from .joint import Cylindrical as Cylindrical
 from .joint import Fixed as Fixed
 from .joint import Free as Free
@@ -19,5 +20,6 @@ from .joint import Revolute as Revolute
 from .joint import Spherical as Spherical
 from .joint import Universal as Universal
 from .marker import Frame as Frame
+from .modal import AbstractModalBody as AbstractModalBody
 from .modal import ModalBody as ModalBody
 from .model import Model as Model

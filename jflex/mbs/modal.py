@@ -12,6 +12,7 @@ evaluate the beam at ``q_f = T eta``.
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Mapping, Sequence
 
 import equinox as eqx
@@ -20,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..fem import ffr, invariants, reduction, structured
+from ..fem import fe_model, ffr, invariants, reduction, structured
 from ..fem.beam import Beam
 from ..fem.shape import N_NODE_DOF
 from .body import AbstractBody, FlexibleBody, beam_point_fraction, centre_line_deflection
@@ -30,8 +31,10 @@ _DOF = ("u", "v", "w", "theta_x", "theta_y", "theta_z")
 
 def _mode_selection(modes, who: str) -> tuple[int, ...]:
     """Mode numbers (1-based, static) from an int n (the n lowest) or a sequence of them."""
-    if isinstance(modes, bool):
-        raise ValueError(f"{who} modes must be a count or a sequence of mode numbers")
+    if isinstance(modes, bool | str):
+        raise ValueError(
+            f"{who} modes must be a count or a sequence of mode numbers, got {modes!r}"
+        )
     if isinstance(modes, int | np.integer):
         if modes < 1:
             raise ValueError(f"{who} modes must be >= 1, got {modes}")
@@ -47,7 +50,104 @@ def _mode_selection(modes, who: str) -> tuple[int, ...]:
     return tuple(sorted(sel))
 
 
-class ModalBody(AbstractBody):
+class AbstractModalBody(AbstractBody):
+    """A body of a few modal coordinates eta on one floating frame: what every reduced
+    body shares. Its mass terms come from its inertia invariants, its elastic force is
+    ``(K_r + sum_c w_c(omega) G_c) eta`` (the reduced stiffness plus the stress stiffening
+    of the unit centrifugal cases, :mod:`jflex.fem.fe_model`, where it has them) and its
+    damping ``a M_ff eta_dot + b K_r eta_dot`` (Rayleigh)."""
+
+    invariants: eqx.AbstractVar[invariants.ModalInvariants]
+    stiffness: eqx.AbstractVar[Float[Array, "m m"]]
+    geometric_stiffness: eqx.AbstractVar[Float[Array, "6 m m"] | None]
+    damping_mass: eqx.AbstractVar[Float[Array, ""]]
+    damping_stiffness: eqx.AbstractVar[Float[Array, ""]]
+    coordinate_names: eqx.AbstractVar[tuple[str, ...]]
+    method: eqx.AbstractVar[str]
+
+    @abc.abstractmethod
+    def marker_position(self, q_f: Float[Array, " m"], marker: str | None) -> Float[Array, "3"]:
+        """Body-frame position [m] (3,) of a marker's origin (None: the body frame)."""
+
+    @property
+    def n_coords(self) -> int:
+        return len(self.coordinate_names)
+
+    def inertia(self, q_f):
+        return self.invariants.inertia(q_f)
+
+    def elastic_stiffness(self, omega: Float[Array, "3"]) -> Float[Array, "m m"]:
+        """``K_r + sum_c w_c(omega) G_c`` (m, m) at the body's angular velocity omega
+        [rad/s] (body frame)."""
+        if self.geometric_stiffness is None:
+            return self.stiffness
+        w = fe_model.centrifugal_weights(omega)
+        return self.stiffness + jnp.einsum("c,cab->ab", w, self.geometric_stiffness)
+
+    def terms(self, A, omega, q_f, q_f_dot, gravity):
+        inert, sums = self.invariants.inertia_and_velocity_terms(omega, q_f, q_f_dot)
+        qv = structured.quadratic_velocity(A, sums)
+        elastic = -self.elastic_stiffness(omega) @ q_f - (
+            self.damping_mass * (inert.M_ff @ q_f_dot)
+            + self.damping_stiffness * (self.stiffness @ q_f_dot)
+        )
+        Q = qv + ffr.gravity_force(A, gravity, inert) + jnp.concatenate([jnp.zeros(6), elastic])
+        return ffr.mass_matrix(A, inert), Q
+
+    def applied_forces(self, A, omega, q_f, q_f_dot, gravity):
+        return self.terms(A, omega, q_f, q_f_dot, gravity)[1]
+
+    def dynamic_force(self, A, v, v_dot, q_f, gravity):
+        M, Q = self.terms(A, v[3:6], q_f, v[6:], gravity)
+        return M @ v_dot - Q
+
+    def with_constants(self):
+        return self  # the invariants and the reduced matrices are built once, in __init__
+
+    def strain_energy(self, q_f):
+        return 0.5 * q_f @ self.stiffness @ q_f
+
+    def mode_report(self) -> reduction.ModeReport:
+        """Frequencies and effective masses of the reduced body's normal modes at rest
+        (its frame held by its reference condition)."""
+        return _mode_report(self)
+
+    def marker_is_body_fixed(self, marker):
+        return marker is None
+
+    def marker_force(self, A, force, q_f, marker):
+        position = lambda eta: self.marker_position(eta, marker)
+        N_p = jax.jacfwd(position)(q_f)
+        return ffr.point_force(A, jnp.asarray(force, dtype=float), position(q_f), N_p)
+
+    @property
+    def is_flexible(self) -> bool:
+        return True
+
+    def elastic_coordinate_names(self):
+        return self.coordinate_names
+
+    def elastic_nodes(self):
+        return np.zeros(self.n_coords, dtype=int)  # the modes couple with one another
+
+    def marker_nodes(self, marker):
+        return (0,)
+
+    def frame_nodes(self):
+        return ()
+
+    def one_frame_deflection(self, q_f):
+        return None  # the frames advice is for nodal beams (FlexibleBody)
+
+
+@eqx.filter_jit
+def _mode_report(body: AbstractModalBody) -> reduction.ModeReport:
+    inert = body.inertia(jnp.zeros(body.n_coords))
+    normal = body.method == "free"
+    return reduction.mode_report(inert.M_ff, body.stiffness, inert.Nbar, inert.mass, normal=normal)
+
+
+class ModalBody(AbstractModalBody):
     """A :class:`jflex.fem.Beam` reduced to a few modes on one floating frame.
 
     **Arguments:**
@@ -74,8 +174,12 @@ class ModalBody(AbstractBody):
     basis: Float[Array, "nf m"]
     invariants: invariants.ModalInvariants
     stiffness: Float[Array, "m m"]
+    geometric_stiffness: None
+    damping_mass: Float[Array, ""]
+    damping_stiffness: Float[Array, ""]
     marker_fractions: dict[str, float] = eqx.field(static=True)
     coordinate_names: tuple[str, ...] = eqx.field(static=True)
+    method: str = eqx.field(static=True)
 
     def __init__(
         self,
@@ -95,9 +199,12 @@ class ModalBody(AbstractBody):
             raise ValueError(f"{who} unknown method {method!r}; choose one of {reduction.METHODS}")
         sel = _mode_selection(modes, who)
         # the markers as FlexibleBody places them (same checks, same messages)
-        self.marker_fractions = FlexibleBody(
-            name, beam, markers, fractions=fractions
-        ).marker_fractions
+        try:
+            self.marker_fractions = FlexibleBody(
+                name, beam, markers, fractions=fractions
+            ).marker_fractions
+        except ValueError as e:
+            raise ValueError(str(e).replace("flexible body", "modal body")) from None
         if method == "free":
             if interface:
                 raise ValueError(f"{who} an interface is for method='craig-bampton'")
@@ -115,10 +222,13 @@ class ModalBody(AbstractBody):
             )
         beam, T, self.invariants = _reduce(beam, sel, cb, available)
         self.name = name
+        self.method = method
         self.beam = beam
         self.basis = T
         K_r = T.T @ beam.stiffness() @ T
         self.stiffness = 0.5 * (K_r + K_r.T)
+        self.geometric_stiffness = None  # the foreshortening is in the invariants
+        self.damping_mass, self.damping_stiffness = beam.damping_mass, beam.damping_stiffness
         dof_name = lambda k: f"node{k // N_NODE_DOF}.{_DOF[k % N_NODE_DOF]}"
         kept = np.asarray(beam.kept)
         self.coordinate_names = tuple(f"mode{k}" for k in sel) + tuple(
@@ -146,47 +256,9 @@ class ModalBody(AbstractBody):
             raise ValueError(f"{who} the interface {tuple(interface)} has no elastic coordinates")
         return tuple(sorted(set(out)))
 
-    # ---------------------------------------------------------------- FFR terms
-    @property
-    def n_coords(self) -> int:
-        return len(self.coordinate_names)
-
     def coordinates_of(self, eta: Float[Array, " m"]) -> Float[Array, " nf"]:
         """The beam's nodal elastic coordinates ``q_f = T eta`` (nf,)."""
         return self.basis @ eta
-
-    def inertia(self, q_f):
-        return self.invariants.inertia(q_f)
-
-    def terms(self, A, omega, q_f, q_f_dot, gravity):
-        inert, sums = self.invariants.inertia_and_velocity_terms(omega, q_f, q_f_dot)
-        qv = structured.quadratic_velocity(A, sums)
-        K = self.stiffness
-        elastic = -K @ q_f - (
-            self.beam.damping_mass * (inert.M_ff @ q_f_dot)
-            + self.beam.damping_stiffness * (K @ q_f_dot)
-        )
-        Q = qv + ffr.gravity_force(A, gravity, inert) + jnp.concatenate([jnp.zeros(6), elastic])
-        return ffr.mass_matrix(A, inert), Q
-
-    def applied_forces(self, A, omega, q_f, q_f_dot, gravity):
-        return self.terms(A, omega, q_f, q_f_dot, gravity)[1]
-
-    def dynamic_force(self, A, v, v_dot, q_f, gravity):
-        M, Q = self.terms(A, v[3:6], q_f, v[6:], gravity)
-        return M @ v_dot - Q
-
-    def with_constants(self):
-        return self  # the invariants and the reduced stiffness are built once, in __init__
-
-    def strain_energy(self, q_f):
-        return 0.5 * q_f @ self.stiffness @ q_f
-
-    def mode_report(self) -> reduction.ModeReport:
-        """Frequencies and effective masses of the reduced body's normal modes (its frame
-        held by the beam's reference condition)."""
-        inert = self.inertia(jnp.zeros(self.n_coords))
-        return reduction.mode_report(inert.M_ff, self.stiffness, inert.Nbar, inert.mass)
 
     # ---------------------------------------------------------------- markers
     def marker_names(self):
@@ -197,23 +269,11 @@ class ModalBody(AbstractBody):
             return jnp.zeros(3), jnp.eye(3)
         return self.beam.marker_frame(self.coordinates_of(q_f), self.marker_fractions[marker])
 
-    def marker_is_body_fixed(self, marker):
-        return marker is None
-
-    def marker_force(self, A, force, q_f, marker):
+    def marker_position(self, q_f, marker):
         frac = 0.0 if marker is None else self.marker_fractions[marker]
-        position = lambda eta: self.beam.displacement_at(self.coordinates_of(eta), frac)
-        N_p = jax.jacfwd(position)(q_f)
-        return ffr.point_force(A, jnp.asarray(force, dtype=float), position(q_f), N_p)
+        return self.beam.displacement_at(self.coordinates_of(q_f), frac)
 
     # ---------------------------------------------------------------- monitors and outputs
-    @property
-    def is_flexible(self) -> bool:
-        return True
-
-    def elastic_coordinate_names(self):
-        return self.coordinate_names
-
     def deformation_ratio(self, q_f):
         """Largest nodal elastic translation of the beam / its length."""
         tr = self.beam.nodal(self.coordinates_of(q_f))[:, :3]
@@ -230,18 +290,6 @@ class ModalBody(AbstractBody):
         if self.beam.formulation == "linear":
             return " The linear formulation lacks geometric stiffening: try 'nonlinear'."
         return ""
-
-    def elastic_nodes(self):
-        return np.zeros(self.n_coords, dtype=int)  # the modes couple with one another
-
-    def marker_nodes(self, marker):
-        return (0,)
-
-    def frame_nodes(self):
-        return ()
-
-    def one_frame_deflection(self, q_f):
-        return None  # the frames advice is for nodal beams (FlexibleBody)
 
     def point_fraction(self, x):
         return beam_point_fraction(self.beam, x)
@@ -267,7 +315,8 @@ def _beam_invariants(beam: Beam, T: Float[Array, "nf m"]) -> invariants.ModalInv
     length (differences of O(L) positions: round-off ~1e-15 relative)."""
     m = T.shape[1]
     quadratic = beam.formulation == "nonlinear"
-    s = beam.length / jnp.max(jnp.abs(T), axis=0)  # (m,)
+    # any scale gives the same polynomial (exactly quadratic): not differentiated
+    s = jax.lax.stop_gradient(beam.length / jnp.max(jnp.abs(T), axis=0))  # (m,)
     E = jnp.diag(s)
     a, b = np.triu_indices(m, 1)
     states = [jnp.zeros((1, m), dtype=T.dtype), E, -E]
@@ -295,16 +344,25 @@ def _reduce(beam: Beam, sel: tuple[int, ...], interface: tuple[int, ...], availa
     (and the interface's constraint modes) and the invariants in its coordinates: one
     compiled program."""
     beam = beam.with_stiffness()
-    # M_ff at rest, sum w N^T N over the mass points (the structured sums of Beam.inertia
-    # give the same to round-off, in a program that takes longer to compile)
-    N = jax.jacfwd(beam.points)(jnp.zeros(beam.n_coords))
-    M = jnp.einsum("p,pia,pib->ab", beam.point_masses(), N, N)
+    M = beam.inertia(jnp.zeros(beam.n_coords)).M_ff  # element-level sums: O(ne nf) memory
     K = beam.stiffness()
     idx = np.asarray(sel) - 1
+    families = _families(beam)
     if not interface:
-        T = reduction.free_interface_basis(M, K, available)[:, idx]
+        T = reduction.free_interface_basis(M, K, available, families)[:, idx]
     else:
         n = max(sel)
-        T = reduction.craig_bampton_basis(M, K, interface, n)
+        T = reduction.craig_bampton_basis(M, K, interface, n, families)
         T = T[:, np.concatenate([idx, n + np.arange(len(interface))])]
     return beam, T, _beam_invariants(beam, T)
+
+
+def _families(beam: Beam) -> np.ndarray:
+    """The decoupled family (static, (nf,)) of each elastic coordinate of a straight beam
+    at rest: axial (u), torsion (theta_x), bending in y (v, theta_z), bending in z
+    (w, theta_y). Its sections' mass points are symmetric, so M_ff and K_f have no terms
+    between families (tested): solving each family's eigenproblem apart gives modes of
+    one family each, also where two families share a frequency (a square section's two
+    bending planes), where one eigenproblem would mix them arbitrarily."""
+    family_of_dof = np.array([0, 2, 3, 1, 3, 2])  # u, v, w, theta_x, theta_y, theta_z
+    return family_of_dof[np.asarray(beam.kept) % N_NODE_DOF]

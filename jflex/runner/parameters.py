@@ -16,6 +16,7 @@ __all__ = [
     "resolve_parameters",
     "reference_applies",
     "element_text",
+    "model_text",
 ]
 
 # Parameters that choose the discretisation / beam theory rather than the physical problem:
@@ -28,6 +29,7 @@ MODEL_CHOICES = (
     "frames",
     "crank_frames",
     "rod_frames",
+    "modes",
     "formulation",
     "rotary_inertia",
 )
@@ -148,4 +150,13 @@ def element_text(params: Mapping, unit: str = "element") -> str:
     total = sum(int(v) for v in counts.values() if is_number(v))
     plural = "s" if unit == "element" and total != 1 else ""
     text = " + ".join(f"{k} {v}".strip() for k, v in counts.items())
-    return f"{text} {unit}{plural}"
+    modes = params.get("modes")
+    reduced = f" on {modes} mode{'s' if modes != 1 else ''}" if is_number(modes) and modes else ""
+    return f"{text} {unit}{plural}{reduced}"
+
+
+def model_text(params: Mapping) -> str:
+    """The beam theory and the element counts of a run's `params` ("nonlinear, 5
+    elements"; without a formulation parameter only the counts)."""
+    form = params.get("formulation")
+    return f"{form}, {element_text(params)}" if form else element_text(params)

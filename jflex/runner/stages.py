@@ -18,7 +18,12 @@ from jflex import results as R
 
 from .failures import out_of_memory_as_error
 from .files import write
-from .parameters import NO_REFERENCE, element_text, reference_applies, resolve_parameters
+from .parameters import (
+    NO_REFERENCE,
+    model_text,
+    reference_applies,
+    resolve_parameters,
+)
 from .progress import CompileTimer, Heartbeat, quiet
 from .settings import (
     announce_replaced,
@@ -191,7 +196,7 @@ def simulate(p: Plan, model, y0, log: Log = quiet) -> tuple[object, str | None, 
     import jflex
 
     log(
-        f"{p.stem}: simulating {p.params.get('formulation', '')} {element_text(p.params)}, "
+        f"{p.stem}: simulating {model_text(p.params)}, "
         f"t = 0..{p.t1:g} s, {p.ts.size} samples, {solver_text(p.solver, p.solver_obj)}"
     )
     c1 = CompileTimer.total

@@ -6,7 +6,7 @@ import dataclasses
 
 from jflex import results as R
 
-from .parameters import element_text
+from .parameters import model_text
 
 __all__ = ["RunResult", "format_run", "versions", "device_text"]
 
@@ -64,7 +64,7 @@ def format_run(res: RunResult) -> str:
     """A short human-readable summary of a run (what ``jflex run`` prints)."""
     p = res.params
     tm = res.timings
-    lines = [f"{res.example}: {p.get('formulation', '')}, {element_text(p)}, t = 0..{res.t1:g} s"]
+    lines = [f"{res.example}: {model_text(p)}, t = 0..{res.t1:g} s"]
     st = res.stats
     steps = (
         f"{st.get('num_steps', 0)} steps ({st.get('num_accepted_steps', 0)} accepted, "

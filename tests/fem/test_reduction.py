@@ -92,19 +92,44 @@ def test_mode_report_effective_masses_sum_to_the_free_mass():
     assert len(table) == beam.n_coords + 2 and table[-1].startswith(" sum")
 
 
+def test_beam_families_are_uncoupled_and_keep_their_modes_apart():
+    """A straight beam's M_ff and K_f at rest have no terms between its axial, torsion and
+    two bending families (to round-off: what the ModalBody's family-wise eigenproblems rely on), and
+    with a square section (equal bending frequencies in y and z) the family-wise modes
+    each lie in one family, in the order y before z for a shared frequency."""
+    from jflex.mbs.modal import _families
+
+    beam = _cantilever(4, Iy=2e-7, Iz=2e-7)
+    M, K = _matrices(beam)
+    fam = _families(beam)
+    other = fam[:, None] != fam[None, :]
+    for A in (np.asarray(M), np.asarray(K)):  # zero but round-off of the quadrature sums
+        assert np.abs(A[other]).max() < 1e-14 * np.abs(A).max()
+    T = np.asarray(reduction.free_interface_basis(M, K, 6, fam))
+    owner = [np.unique(fam[np.abs(T[:, k]) > 0]) for k in range(6)]
+    assert all(o.size == 1 for o in owner)
+    assert [int(o[0]) for o in owner] == [2, 3, 2, 3, 2, 3]  # v before w at each frequency
+    full = scipy.linalg.eigh(np.asarray(K), np.asarray(M), eigvals_only=True)[:6]
+    np.testing.assert_allclose(np.diag(T.T @ np.asarray(K) @ T), full, rtol=1e-10)
+
+
 def test_basis_gradients_match_central_differences():
-    """The reduced stiffness diag(T^T K T) of the 3 lowest modes (w^2, through the
-    eigenvectors) in the modulus: jax.grad against central differences."""
+    """Quantities of the mode shapes themselves, the effective masses (Nbar phi)^2 of the 3
+    lowest modes of a beam of two sections, in the modulus of one of them (which changes
+    the shapes): jax.grad (reverse mode, through the eigenvectors) against central
+    differences with h = 1e-5 (truncation ~1e-10, round-off ~1e-11 relative)."""
 
     @jax.jit
     def f(E):
-        sec = BeamSection(E=E, G=2.7e10, rho=3000.0, A=4e-4, Iy=2e-7, Iz=3e-7)
-        beam = Beam(2.0, sec, 4).with_stiffness()
-        K = beam.stiffness()
-        T = reduction.free_interface_basis(beam.inertia(jnp.zeros(beam.n_coords)).M_ff, K, 3)
-        return jnp.sum(jnp.diag(T.T @ K @ T) * jnp.asarray([1.0, 2.0, 3.0]))
+        a = BeamSection(E=E, G=2.7e10, rho=3000.0, A=4e-4, Iy=2e-7, Iz=3e-7)
+        b = BeamSection(E=7e10, G=2.7e10, rho=3000.0, A=4e-4, Iy=2e-7, Iz=3e-7)
+        beam = Beam(2.0, [a, b], 4, section_of_element=[0, 0, 1, 1]).with_stiffness()
+        inert = beam.inertia(jnp.zeros(beam.n_coords))
+        T = reduction.free_interface_basis(inert.M_ff, beam.stiffness(), 3)
+        return jnp.sum((inert.Nbar @ T) ** 2 * jnp.asarray([[1.0, 2.0, 3.0]]))
 
-    E = 7e10
+    E = 2e10
     g = jax.grad(f)(E)
     fd = (f(E * (1 + 1e-5)) - f(E * (1 - 1e-5))) / (2e-5 * E)
-    assert float(g) == pytest.approx(float(fd), rel=1e-7)
+    assert abs(float(fd)) * E > 1e-3 * float(f(E))  # the shapes do move with E
+    assert float(g) == pytest.approx(float(fd), rel=1e-6)

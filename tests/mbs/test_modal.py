@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.linalg
 from helpers import arrays, fat_beam, rel_err
 
 import jflex
@@ -111,12 +112,14 @@ def test_every_mode_kept_is_the_nodal_beam_projected(formulation, method):
 def test_a_few_modes_keep_the_lowest_frequencies():
     """Rayleigh-Ritz with the exact lowest modes: the reduced body's frequencies are the
     nodal beam's lowest ones, and its report says so."""
-    beam = fat_beam(4)
-    full = mbs.ModalBody("b", beam, beam.n_coords).mode_report()
+    beam = fat_beam(4).with_stiffness()
+    M = eqx.filter_jit(lambda b: b.inertia(jnp.zeros(b.n_coords)).M_ff)(beam)
+    w2 = scipy.linalg.eigh(np.asarray(beam.stiffness()), np.asarray(M), eigvals_only=True)
+    full = np.sqrt(w2) / (2 * np.pi)
     few = mbs.ModalBody("b", beam, 4).mode_report()
-    np.testing.assert_allclose(few.frequencies, full.frequencies[:4], rtol=1e-10)
+    np.testing.assert_allclose(few.frequencies, full[:4], rtol=1e-10)
     picked = mbs.ModalBody("b", beam, (2, 5)).mode_report()
-    np.testing.assert_allclose(picked.frequencies, full.frequencies[np.array([1, 4])], rtol=1e-10)
+    np.testing.assert_allclose(picked.frequencies, full[np.array([1, 4])], rtol=1e-10)
     assert mbs.ModalBody("b", beam, (2, 5)).elastic_coordinate_names() == ("mode2", "mode5")
 
 
@@ -126,6 +129,8 @@ def test_modal_body_errors_name_the_body():
         mbs.ModalBody("b", beam, 0)
     with pytest.raises(ValueError, match="modal body 'b': mode 13 asked for, but the beam's 12"):
         mbs.ModalBody("b", beam, 13)
+    with pytest.raises(ValueError, match="modal body 'b': modes must be a count .* got '12'"):
+        mbs.ModalBody("b", beam, "12")
     with pytest.raises(ValueError, match="modal body 'b': modes must be distinct"):
         mbs.ModalBody("b", beam, (1, 1))
     with pytest.raises(ValueError, match="unknown method 'guyan'"):

@@ -130,15 +130,15 @@ def test_flexible_linear_fails_at_about_4s():
 def test_fifty_elements_reduced_to_six_modes(reference):
     """Issue 20: the 50-element beam on its 6 lowest normal modes (jflex.mbs.ModalBody with
     the projected foreshortening; 3 of them in the plane of the spin) against the nodal
-    50-element beam: peak within 0.5 % (measured 0.008 %), RMSE over 0-20 s below 0.5 %
-    of the peak. The reduced body has no axial mode, so its axial tip motion lacks the
+    50-element beam: peak within 0.5 % (issue 20's goal; measured 0.008 %, asserted
+    0.05 %), RMSE over 0-20 s below 0.05 % of the peak (measured 0.012 %). The reduced body has no axial mode, so its axial tip motion lacks the
     centrifugal stretch (measured 0.5 % more shortening): within 2 %."""
     nodal = _run("spin-up", n_elements=50)
     reduced = _run("spin-up", n_elements=50, modes=6)
     peak, peak_r = nodal["tip_transverse"].min(), reduced["tip_transverse"].min()
-    assert abs(peak_r - peak) < 5e-3 * abs(peak)
+    assert abs(peak_r - peak) < 5e-4 * abs(peak)
     rmse = np.sqrt(np.mean((reduced["tip_transverse"] - nodal["tip_transverse"]) ** 2))
-    assert rmse < 5e-3 * abs(peak)
+    assert rmse < 5e-4 * abs(peak)
     assert reduced["tip_axial"].min() == pytest.approx(nodal["tip_axial"].min(), rel=0.02)
     ref_peak = reference("spinup_flexible.csv")["tip_transverse"].min()
     assert abs(peak_r - ref_peak) < 5e-3 * abs(ref_peak)  # the paper's tolerance still holds

@@ -1,0 +1,235 @@
+"""A reduced body from external finite-element data (:class:`jflex.fem.FEModel`).
+
+The FE model's nodes are in the body frame and its clamped node set holds the frame (the
+body's reference condition). The elastic coordinates are the amplitudes eta of a basis T
+of the free coordinates (normal modes, or Craig-Bampton with interface node sets). The
+inertia invariants are ``g^T M_s g`` of the nodes' features ``[1, X_n, vec Psi_n]``
+(:mod:`jflex.fem.invariants`; the FE kinetic energy exactly, linear kinematics). The
+stiffness is ``T^T K T``, plus the stress stiffening of the unit centrifugal cases
+``T^T K_G,c T`` where the model has them. Markers sit at node sets: the set's centroid
+and its mean small rotation, the least-squares rotation of the set's displacements.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from .._checks import check_value
+from .._math import rot_123
+from ..fem import invariants, reduction
+from ..fem.fe_model import FEModel
+from .modal import AbstractModalBody, _mode_selection
+
+_AXES = ("x", "y", "z")
+
+
+class FEModalBody(AbstractModalBody):
+    """An :class:`jflex.fem.FEModel` reduced to a few modes on one floating frame.
+
+    **Arguments:**
+    - `name`; `model` (its clamped set holds the body frame).
+    - `modes`: how many of the lowest modes (int), or which (mode numbers, 1 = lowest).
+    - `method`: ``"free"`` (normal modes with the clamped set held) or ``"craig-bampton"``
+      with `interface`: node set names whose coordinates get static constraint modes.
+    - `markers`: node set names that become markers (default: every set but the clamped
+      one), at the set's centroid with its mean small rotation.
+    - `stiffening`: add the model's geometric stiffness of the unit centrifugal cases
+      (only if the model has it).
+    - `damping_mass` [1/s], `damping_stiffness` [s]: Rayleigh damping.
+    - `length` [m]: the body's characteristic length for the deformation ratio (default
+      the diagonal of the nodes' bounding box).
+
+    Drawn as the line through the body frame's origin and the markers, in their order.
+    """
+
+    name: str = eqx.field(static=True)
+    invariants: invariants.ModalInvariants
+    stiffness: Float[Array, "m m"]
+    geometric_stiffness: Float[Array, "6 m m"] | None
+    damping_mass: Float[Array, ""]
+    damping_stiffness: Float[Array, ""]
+    node_modes: Float[Array, "n 3 m"]
+    marker_points: dict[str, Float[Array, "3"]]
+    marker_modes: dict[str, Float[Array, "3 m"]]
+    marker_rotations: dict[str, Float[Array, "3 m"]]
+    length: Float[Array, ""]
+    coordinate_names: tuple[str, ...] = eqx.field(static=True)
+    method: str = eqx.field(static=True)
+
+    def __init__(
+        self,
+        name: str,
+        model: FEModel,
+        modes: int | Sequence[int],
+        *,
+        method: str = "free",
+        interface: Sequence[str] = (),
+        markers: Sequence[str] | None = None,
+        stiffening: bool = True,
+        damping_mass: ArrayLike = 0.0,
+        damping_stiffness: ArrayLike = 0.0,
+        length: ArrayLike | None = None,
+    ):
+        who = f"FE body {name!r}:"
+        if not isinstance(model, FEModel):
+            raise ValueError(f"{who} model must be a jflex.fem.FEModel")
+        if method not in reduction.METHODS:
+            raise ValueError(f"{who} unknown method {method!r}; choose one of {reduction.METHODS}")
+        sel = _mode_selection(modes, who)
+        for k in (*interface, *(markers or ())):
+            if k not in model.node_sets:
+                raise ValueError(f"{who} node set {k!r} is not one of {sorted(model.node_sets)}")
+            if k == model.clamped:
+                raise ValueError(f"{who} node set {k!r} is the clamped one (it holds the frame)")
+        if method == "free" and interface:
+            raise ValueError(f"{who} an interface is for method='craig-bampton'")
+        if method != "free" and not interface:
+            raise ValueError(f"{who} method='craig-bampton' needs interface=(node set names)")
+        for k, v in (("damping_mass", damping_mass), ("damping_stiffness", damping_stiffness)):
+            check_value(who, k, v, "nonnegative")
+        if length is not None:
+            check_value(who, "length", length, "positive")
+        free = model.free_coordinates()
+        position = {int(c): i for i, c in enumerate(free)}
+        cb = tuple(sorted({position[int(c)] for k in interface for c in model.set_coordinates(k)}))
+        available = free.size - len(cb)
+        if max(sel) > available:
+            raise ValueError(
+                f"{who} mode {max(sel)} asked for, but its {free.size} free coordinates have "
+                f"{available} {'fixed-interface ' if cb else ''}modes"
+            )
+        marker_names = (
+            tuple(k for k in model.node_sets if k != model.clamped)
+            if markers is None
+            else tuple(markers)
+        )
+        sets = tuple(model.node_sets[k] for k in marker_names)
+        out = _reduce(
+            model, sel, cb, available, tuple(int(c) for c in free), sets, bool(stiffening)
+        )
+        T, self.invariants, self.stiffness, self.geometric_stiffness = out[:4]
+        points, pmodes, rotations = out[4:]
+        self.name = name
+        self.method = method
+        self.node_modes = T.reshape(model.n_nodes, 3, -1)
+        self.marker_points = dict(zip(marker_names, points))
+        self.marker_modes = dict(zip(marker_names, pmodes))
+        self.marker_rotations = dict(zip(marker_names, rotations))
+        self.damping_mass = jnp.asarray(damping_mass, dtype=float)
+        self.damping_stiffness = jnp.asarray(damping_stiffness, dtype=float)
+        if length is None:
+            extent = jnp.max(model.nodes, axis=0) - jnp.min(model.nodes, axis=0)
+            length = jnp.linalg.norm(extent)
+        self.length = jnp.asarray(length, dtype=float)
+        self.coordinate_names = tuple(f"mode{k}" for k in sel) + _cb_names(
+            model, interface, free, cb
+        )
+
+    # ---------------------------------------------------------------- markers
+    def marker_names(self):
+        return tuple(self.marker_points)
+
+    def marker_position(self, q_f, marker):
+        if marker is None:
+            return jnp.zeros(3, dtype=q_f.dtype)
+        return self.marker_points[marker] + self.marker_modes[marker] @ q_f
+
+    def marker_frame(self, q_f, marker):
+        if marker is None:
+            return jnp.zeros(3), jnp.eye(3)
+        return self.marker_position(q_f, marker), rot_123(self.marker_rotations[marker] @ q_f)
+
+    # ---------------------------------------------------------------- monitors and outputs
+    def deformation_ratio(self, q_f):
+        """Largest nodal elastic translation / the body's characteristic length."""
+        d = jnp.einsum("nim,m->ni", self.node_modes, q_f)
+        return jnp.max(jnp.linalg.norm(d, axis=1)) / self.length
+
+    def stiffening_ratio(self, q_f):
+        """0: the stiffening is the model's geometric stiffness, included where given (the
+        monitor cannot see what a body without it leaves out)."""
+        return jnp.zeros((), dtype=q_f.dtype)
+
+    def deformation_advice(self):
+        return ""
+
+    def point_fraction(self, x):
+        raise ValueError(
+            f"body {self.name!r} is an FE body, not a beam: it has no points along a length; "
+            "use its markers' positions"
+        )
+
+    def elastic_displacement(self, q_f, fraction):
+        return jnp.zeros(3, dtype=q_f.dtype)  # point_fraction raises first
+
+    def centre_line(self, q_f, per_element):
+        pts = [self.marker_position(q_f, k) for k in self.marker_points]
+        return jnp.stack([jnp.zeros(3, dtype=q_f.dtype), *pts])
+
+    def centre_line_deflection(self, q_f, per_element):
+        d = [self.marker_modes[k] @ q_f for k in self.marker_points]
+        return jnp.linalg.norm(jnp.stack([jnp.zeros(3, dtype=q_f.dtype), *d]), axis=1)
+
+
+def _cb_names(model: FEModel, interface, free, cb) -> tuple[str, ...]:
+    """Names of the Craig-Bampton interface coordinates, in the basis' order."""
+    owner = {}
+    for k in interface:
+        for n in model.node_sets[k]:
+            for a in range(3):
+                owner.setdefault(3 * n + a, f"{k}.node{n}.{_AXES[a]}")
+    return tuple(owner[int(free[i])] for i in cb)
+
+
+@eqx.filter_jit
+def _reduce(
+    model: FEModel,
+    sel: tuple[int, ...],
+    interface: tuple[int, ...],
+    available: int,
+    free: tuple[int, ...],
+    sets: tuple[tuple[int, ...], ...],
+    stiffening: bool,
+):
+    """The basis (3n, m), invariants, reduced stiffness, reduced geometric stiffness (or
+    None) and the markers' centroids, modes and rotation modes: one compiled program."""
+    free = np.asarray(free)
+    M = model.mass[np.ix_(free, free)]
+    K = model.stiffness[np.ix_(free, free)]
+    idx = np.asarray(sel) - 1
+    if not interface:
+        Tf = reduction.free_interface_basis(M, K, available)[:, idx]
+    else:
+        n = max(sel)
+        Tf = reduction.craig_bampton_basis(M, K, interface, n)
+        Tf = Tf[:, np.concatenate([idx, n + np.arange(len(interface))])]
+    m = Tf.shape[1]
+    T = jnp.zeros((3 * model.n_nodes, m), dtype=Tf.dtype).at[free].set(Tf)
+    Kr = Tf.T @ K @ Tf
+    G = None
+    if stiffening and model.geometric_stiffness is not None:
+        G = jnp.einsum("ia,cij,jb->cab", T, model.geometric_stiffness, T)
+        G = 0.5 * (G + jnp.swapaxes(G, 1, 2))
+    Psi = T.reshape(model.n_nodes, 3, m)
+    g = invariants.features(model.nodes, Psi, None)
+    Ms = model.scalar_mass()
+    Gram = g.T @ Ms @ g
+    inv = invariants.ModalInvariants(0.5 * (Gram + Gram.T), m, False)
+    points, pmodes, rotations = [], [], []
+    for nodes in sets:
+        X, P = model.nodes[np.asarray(nodes)], Psi[np.asarray(nodes)]
+        c, Pbar = jnp.mean(X, axis=0), jnp.mean(P, axis=0)
+        r = X - c[None, :]
+        J = jnp.sum(r * r) * jnp.eye(3) - r.T @ r  # sum |r|^2 I - r r^T
+        moment = jnp.sum(
+            jnp.cross(r[:, :, None], P - Pbar[None], axisa=1, axisb=1, axisc=1), axis=0
+        )
+        points.append(c)
+        pmodes.append(Pbar)
+        rotations.append(jnp.linalg.pinv(J, hermitian=True) @ moment)
+    return T, inv, 0.5 * (Kr + Kr.T), G, points, pmodes, rotations
