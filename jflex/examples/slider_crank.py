@@ -9,6 +9,7 @@ from jaxtyping import Array, ArrayLike
 from .. import mbs
 from .._checks import check_value
 from ..fem import Beam, BeamSection
+from ._common import beam_body
 from ._registry import Example, param_docs, register
 
 
@@ -57,6 +58,12 @@ _DOCS = dict(
     crank_elements=("", "beam elements of the crank", "count"),
     rod_elements=("", "beam elements of the connecting rod", "count"),
     crank_frames=("", "floating frames carrying the crank (1: the paper's FFR beam)", "count"),
+    rod_modes=(
+        "",
+        "reduce the connecting rod to its lowest normal modes (mbs.ModalBody, pinned-pinned: "
+        "the simply supported modes; 0: the nodal rod)",
+        "count0",
+    ),
     rod_frames=(
         "",
         "floating frames carrying the connecting rod (1: the paper's pinned-pinned FFR beam; "
@@ -86,6 +93,7 @@ def slider_crank(
     rod_elements=2,
     crank_frames=1,
     rod_frames=1,
+    rod_modes=0,
     formulation="nonlinear",
     rotary_inertia=True,
 ) -> mbs.Model:
@@ -100,7 +108,7 @@ def slider_crank(
     """
     J = 2.0 * jnp.asarray(second_moment) if torsion_constant is None else torsion_constant
 
-    def link(name, length, modulus, n, reference, fractions, frames):
+    def link(name, length, modulus, n, reference, fractions, frames, modes=0):
         section = BeamSection(
             E=modulus,
             G=jnp.asarray(modulus) / (2.0 * (1.0 + jnp.asarray(poisson))),
@@ -118,7 +126,7 @@ def slider_crank(
             formulation=formulation,
             rotary_inertia=rotary_inertia,
         )
-        return mbs.FlexibleBody(name, beam, fractions=fractions, frames=frames)
+        return beam_body(name, beam, frames=frames, modes=modes, fractions=fractions)
 
     crank = link(
         "crank", crank_length, crank_modulus, crank_elements, "clamped-free", None, crank_frames
@@ -134,6 +142,7 @@ def slider_crank(
         "pinned-pinned" if rod_frames == 1 else "clamped-free",
         {"mid": 0.5},
         rod_frames,
+        rod_modes,
     )
     joints = [
         mbs.Revolute(

@@ -166,7 +166,10 @@ class ModalBody(AbstractModalBody):
     The coordinates are the modal amplitudes (mass-normalised modes: eta [m sqrt(kg)]), for
     Craig-Bampton followed by the interface coordinates (the beam's nodal values there).
     Every value stays an array: gradients reach the beam's parameters through the
-    eigenvectors (modes with distinct frequencies).
+    eigenvectors (modes with distinct frequencies within each of the beam's families,
+    axial, torsion and the two bending planes, which are solved apart). The basis, the
+    invariants and the reduced stiffness are built here, once: a later edit of
+    ``body.beam`` does not reach them (build a new body).
     """
 
     name: str = eqx.field(static=True)

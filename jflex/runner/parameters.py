@@ -30,6 +30,7 @@ MODEL_CHOICES = (
     "crank_frames",
     "rod_frames",
     "modes",
+    "rod_modes",
     "formulation",
     "rotary_inertia",
 )

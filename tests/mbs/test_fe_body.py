@@ -160,6 +160,14 @@ def test_the_link_runs_on_a_hub(link):
     assert np.all(np.isfinite(np.asarray(sol.kinetic_energy())))
     with pytest.raises(ValueError, match="is an FE body, not a beam"):
         sol.tip_deflection("link")
+    from jflex import geometry
+
+    fr = geometry.solution_frames(sol)  # drawn through the frame and the markers' centroids
+    line = np.asarray(fr.beams["link"])
+    assert line.shape == (11, 3, 3)
+    np.testing.assert_allclose(
+        line[-1, 1], np.asarray(sol.marker_position("link.tip"))[-1], atol=1e-12
+    )
 
 
 def test_gradients_reach_the_fe_data(link):

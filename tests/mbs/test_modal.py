@@ -229,3 +229,27 @@ def test_gradients_reach_the_reduction_and_match_central_differences():
         ) / (2 * dp)
         assert np.abs(fd).max() > 0, k
         assert rel_err(J[k], fd) < 1e-5, k
+
+
+def test_the_reduced_body_on_every_integrator():
+    """The stiff spin-up beam (2 elements) on 2 modes, 0.3 s of a 1 s spin-up, through
+    generalized-alpha, Kvaerno5 and Tsit5: the same tip motion (the integrators' errors at
+    these tolerances, measured below 1e-9 m against a 1e-6 m deflection: bound 2 % of it)."""
+    from jflex.solvers import Explicit, Implicit
+
+    model = spin_up_beam(
+        length=3.0, area=0.005, second_moment=1.989e-6, n_elements=2, modes=2, omega_s=6.0, T_s=1.0
+    )
+    ts = np.linspace(0.0, 0.3, 7)
+    tips = {}
+    for name, solver in (
+        ("ga", GeneralizedAlpha(dt=1e-3)),
+        ("kvaerno5", Implicit(rtol=1e-8, atol=1e-10)),
+        ("tsit5", Explicit(rtol=1e-8, atol=1e-10)),
+    ):
+        sol = jflex.simulate(model, 0.3, ts=ts, solver=solver)
+        tips[name] = np.asarray(sol.tip_deflection("beam")[:, 1])
+    scale = np.abs(tips["kvaerno5"]).max()
+    assert scale > 1e-7
+    for name in ("ga", "tsit5"):
+        assert np.abs(tips[name] - tips["kvaerno5"]).max() < 2e-2 * scale, name

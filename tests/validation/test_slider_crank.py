@@ -131,3 +131,24 @@ def test_rod_carried_by_two_frames_agrees(paper_run):
     assert np.abs(d2 - r).max() < 0.03 * peak
     np.testing.assert_allclose(two["crank_angle"], one["crank_angle"], atol=1e-3 * 3.73)
     np.testing.assert_allclose(two["slider_x"], one["slider_x"], atol=2e-4)
+
+
+def test_rod_reduced_to_its_lowest_modes_closes_the_loop(paper_run, reference):
+    """Issue 20: the connecting rod (4 elements) on its 2 lowest simply supported modes
+    (mbs.ModalBody on the pinned-pinned chord frame; one in the plane of the mechanism)
+    in the closed loop: its midpoint deflection against the reference over the whole run
+    within 3 % of the peak, as the nodal rod (measured: the reduced rod 1.4 % of the peak
+    from the nodal 4-element rod, which lacks its static correction modes), and the crank
+    angle at the end within 0.06 % as the nodal run."""
+    _, out, ref = paper_run
+    sol = jflex.simulate(
+        jflex.examples.slider_crank(rod_elements=4, rod_modes=2),
+        1.2,
+        ts=ref["t"],
+        solver=jflex.solvers.GeneralizedAlpha(dt=1e-3),
+    )
+    red = {k: np.asarray(v) for k, v in jflex.examples.slider_crank_outputs(sol).items()}
+    r = ref["rod_mid_deflection"]
+    assert np.abs(red["rod_mid_deflection"] - r).max() < 0.03 * np.abs(r).max()
+    angle = ref["crank_angle"][-1]
+    assert abs(red["crank_angle"][-1] - angle) < 6e-4 * abs(angle)
