@@ -6,6 +6,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 # run, or a CI run that restores this directory, skips XLA compilation of unchanged programs
 os.environ.setdefault("JFLEX_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jflex-cache"))
 os.environ.setdefault("MPLBACKEND", "Agg")
+# the solid-link example's exported FE data (random geometries in the parameter tests)
+os.environ.setdefault("JFLEX_FE_DIR", str(Path(__file__).resolve().parents[1] / ".jflex-cache-fe"))
 
 import jax  # noqa: E402
 

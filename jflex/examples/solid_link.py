@@ -5,7 +5,7 @@ a hub spun up about z (issue 20).
 
 The FE data (mass, stiffness, and the geometric stiffness of the six unit centrifugal cases
 with the root face clamped) are computed once per mesh and Poisson's ratio at unit Young's
-modulus and density, written under ``~/.cache/jflex/fe`` (``$XDG_CACHE_HOME``), and scaled
+modulus and density, written under :func:`fe_data_dir`, and scaled
 when the model is built: M ~ rho, K ~ E, K_G ~ rho (the centrifugal stress of a uniform
 isotropic body does not depend on E), so the modulus and the density are parameters
 (arrays: gradients, batches, no new export). Needs scikit-fem (``pip install scikit-fem``)
@@ -40,8 +40,17 @@ _DOCS = dict(
 )
 
 
+# the exporter's version: a change to export_bar changes it, so that stale data are not
+# reused
+EXPORT_VERSION = 1
+
+
 def fe_data_dir() -> Path:
-    """Where exported FE data are kept: ``$XDG_CACHE_HOME/jflex/fe`` (``~/.cache``)."""
+    """Where exported FE data are kept: ``$JFLEX_FE_DIR``, else
+    ``$XDG_CACHE_HOME/jflex/fe`` (``~/.cache/jflex/fe``)."""
+    env = os.environ.get("JFLEX_FE_DIR")
+    if env:
+        return Path(env).expanduser()
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "jflex" / "fe"
 
@@ -134,13 +143,21 @@ def load_bar(length=1.0, width=0.1, height=0.05, elements=10, poisson=0.3) -> tu
     """The unit-scaled FE data of the bar (nodes, M, K, K_G (6, N, N), node sets), exported
     first if they are not on disk yet (:func:`fe_data_dir`)."""
     import json
+    import shutil
+    import uuid
 
-    key = f"bar-{length:g}x{width:g}x{height:g}-{int(elements)}el-nu{poisson:g}"
+    dims = "x".join(repr(float(v)) for v in (length, width, height))
+    key = f"v{EXPORT_VERSION}-bar-{dims}-{int(elements)}el-nu{float(poisson)!r}"
     folder = fe_data_dir() / key
-    if not (folder / "sets.json").exists():
-        tmp = folder.with_name(key + f".tmp{os.getpid()}")
+    if folder.exists() and not (folder / "sets.json").exists():  # an unfinished folder
+        shutil.rmtree(folder, ignore_errors=True)
+    if not (folder / "sets.json").exists():  # export to a private folder, then move it in
+        tmp = folder.with_name(f"{key}.tmp-{uuid.uuid4().hex}")
         export_bar(tmp, length, width, height, elements, poisson)
-        tmp.replace(folder) if not folder.exists() else None
+        try:
+            tmp.rename(folder)
+        except OSError:  # another process moved its export in first: the same data
+            shutil.rmtree(tmp, ignore_errors=True)
     sets = json.loads((folder / "sets.json").read_text())
     nodes = np.loadtxt(folder / "nodes.csv", delimiter=",")
     M, K = (read_matrix_market(folder / f"{k}.mtx") for k in ("M", "K"))

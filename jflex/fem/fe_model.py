@@ -21,7 +21,12 @@ reduced body adds ``sum_c w_c(omega) T^T K_G,c T`` to its stiffness (stress stif
 unit loads).
 
 Readers: :func:`read_matrix_market` (scipy.io) and :func:`read_abaqus_matrix` (Abaqus
-``*MATRIX GENERATE`` output in its coordinate format).
+``*MATRIX GENERATE`` output in its default matrix-input format).
+
+The centrifugal load is taken about the frame's origin for the frame's angular velocity:
+the loads of the origin's own acceleration (a hub radius), of the angular acceleration,
+of gravity and of the joints do not stiffen the body (put the frame's origin on the spin
+axis, as the solid-link example does).
 """
 
 from __future__ import annotations
@@ -157,12 +162,18 @@ def read_matrix_market(path: str | Path) -> np.ndarray:
     return np.asarray(A.toarray() if hasattr(A, "toarray") else A, dtype=float)
 
 
-def read_abaqus_matrix(path: str | Path, n_nodes: int) -> np.ndarray:
-    """A matrix (3 n_nodes, 3 n_nodes) from Abaqus ``*MATRIX GENERATE`` output in the
-    coordinate format (``*MATRIX OUTPUT, FORMAT=COORDINATE``): lines ``row node, row dof,
-    column node, column dof, value`` (nodes 1-based as Abaqus numbers them, here
-    1..n_nodes in the order of the model's nodes; dofs 1-3 the translations), one triangle
-    of a symmetric matrix or both; a value given twice must agree."""
+def read_abaqus_matrix(
+    path: str | Path, n_nodes: int, labels: Sequence[int] | None = None
+) -> np.ndarray:
+    """A matrix (3 n_nodes, 3 n_nodes) from Abaqus ``*MATRIX GENERATE`` output in its
+    default format (``FORMAT=MATRIX INPUT``): lines ``row node, row dof, column node,
+    column dof, value`` with Abaqus node labels and dofs 1-3 (the translations), one
+    triangle of a symmetric matrix or both; a value given twice must agree. `labels`: the
+    Abaqus label of each of the model's nodes, in its order (default 1..n_nodes)."""
+    labels = list(range(1, n_nodes + 1)) if labels is None else [int(k) for k in labels]
+    if len(labels) != n_nodes or len(set(labels)) != n_nodes:
+        raise ValueError(f"{path}: labels must be {n_nodes} distinct node labels")
+    index = {k: i for i, k in enumerate(labels)}
     A = np.zeros((3 * n_nodes, 3 * n_nodes))
     for lineno, line in enumerate(Path(path).read_text().splitlines(), start=1):
         line = line.strip()
@@ -170,18 +181,15 @@ def read_abaqus_matrix(path: str | Path, n_nodes: int) -> np.ndarray:
             continue
         try:
             rn, rd, cn, cd, v = (s.strip() for s in line.split(","))
-            r = 3 * (int(rn) - 1) + int(rd) - 1
-            c = 3 * (int(cn) - 1) + int(cd) - 1
-            v = float(v)
+            rn, rd, cn, cd, v = int(rn), int(rd), int(cn), int(cd), float(v)
         except ValueError:
             raise ValueError(
                 f"{path}:{lineno}: expected 'row node, row dof, column node, column dof, "
                 f"value', got {line!r}"
             ) from None
-        if not (0 <= r < A.shape[0] and 0 <= c < A.shape[0]) or not (
-            1 <= int(rd) <= 3 and 1 <= int(cd) <= 3
-        ):
+        if rn not in index or cn not in index or not (1 <= rd <= 3 and 1 <= cd <= 3):
             raise ValueError(f"{path}:{lineno}: node or dof out of range in {line!r}")
+        r, c = 3 * index[rn] + rd - 1, 3 * index[cn] + cd - 1
         for i, j in ((r, c), (c, r)):
             if A[i, j] != 0.0 and not np.isclose(A[i, j], v, rtol=1e-12, atol=0.0):
                 raise ValueError(f"{path}:{lineno}: entry ({i}, {j}) given twice, differently")

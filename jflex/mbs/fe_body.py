@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
@@ -37,7 +38,8 @@ class FEModalBody(AbstractModalBody):
     - `method`: ``"free"`` (normal modes with the clamped set held) or ``"craig-bampton"``
       with `interface`: node set names whose coordinates get static constraint modes.
     - `markers`: node set names that become markers (default: every set but the clamped
-      one), at the set's centroid with its mean small rotation.
+      one, of three or more nodes not on a line), at the set's centroid with its
+      least-squares small rotation.
     - `stiffening`: add the model's geometric stiffness of the unit centrifugal cases
       (only if the model has it).
     - `damping_mass` [1/s], `damping_stiffness` [s]: Rayleigh damping.
@@ -86,6 +88,28 @@ class FEModalBody(AbstractModalBody):
                 raise ValueError(f"{who} node set {k!r} is not one of {sorted(model.node_sets)}")
             if k == model.clamped:
                 raise ValueError(f"{who} node set {k!r} is the clamped one (it holds the frame)")
+        clamped = set(model.node_sets[model.clamped])
+        for k in interface:
+            if clamped & set(model.node_sets[k]):
+                raise ValueError(
+                    f"{who} interface set {k!r} shares nodes with the clamped set "
+                    f"{model.clamped!r} (they have no elastic coordinates)"
+                )
+        rank = {k: _rotation_rank(model, k) for k in model.node_sets}
+        if rank[model.clamped] is not None and rank[model.clamped] < 3:
+            raise ValueError(
+                f"{who} the clamped set {model.clamped!r} cannot hold the body frame: its "
+                "nodes are one point or on one line (the body could turn about it); clamp "
+                "at least three nodes not on a line"
+            )
+        for k in markers or ():
+            if rank[k] is not None and rank[k] < 3:
+                raise ValueError(
+                    f"{who} node set {k!r} is one node or nodes on a line: it has no "
+                    "rotation of its own to give a marker (a joint there would fix a "
+                    "rotation the set does not have); make a set of three or more nodes "
+                    "not on a line"
+                )
         if method == "free" and interface:
             raise ValueError(f"{who} an interface is for method='craig-bampton'")
         if method != "free" and not interface:
@@ -104,7 +128,7 @@ class FEModalBody(AbstractModalBody):
                 f"{available} {'fixed-interface ' if cb else ''}modes"
             )
         marker_names = (
-            tuple(k for k in model.node_sets if k != model.clamped)
+            tuple(k for k in model.node_sets if k != model.clamped and rank[k] in (3, None))
             if markers is None
             else tuple(markers)
         )
@@ -113,7 +137,17 @@ class FEModalBody(AbstractModalBody):
             model, sel, cb, available, tuple(int(c) for c in free), sets, bool(stiffening)
         )
         T, self.invariants, self.stiffness, self.geometric_stiffness = out[:4]
-        points, pmodes, rotations = out[4:]
+        points, pmodes, rotations, lowest = out[4:]
+        try:
+            low, high = (float(x) for x in lowest)
+        except TypeError:  # traced: checked where the data are concrete
+            low, high = 1.0, 1.0
+        if not low > 1e-10 * high:
+            raise ValueError(
+                f"{who} the FE model moves as a rigid body with its clamped set "
+                f"{model.clamped!r} held (lowest free frequency ~0): the set does not hold "
+                "the body frame, or the model has unconnected parts"
+            )
         self.name = name
         self.method = method
         self.node_modes = T.reshape(model.n_nodes, 3, -1)
@@ -176,6 +210,20 @@ class FEModalBody(AbstractModalBody):
         return jnp.linalg.norm(jnp.stack([jnp.zeros(3, dtype=q_f.dtype), *d]), axis=1)
 
 
+def _rotation_rank(model: FEModel, name: str) -> int | None:
+    """How many rotations (0 to 3) the positions of a node set determine: 3 unless its
+    nodes are one point (0) or on one line (2); None for traced node coordinates."""
+    try:
+        X = np.asarray(model.nodes)[np.asarray(model.node_sets[name])]
+    except Exception:  # traced
+        return None
+    r = X - X.mean(axis=0)
+    sv = np.linalg.svd(r, compute_uv=False)
+    scale = max(float(np.abs(X).max()), 1e-300)
+    spread = int(np.sum(sv > 1e-9 * scale))  # 0: a point, 1: a line, >= 2: a plane or more
+    return {0: 0, 1: 2}.get(spread, 3)
+
+
 def _cb_names(model: FEModel, interface, free, cb) -> tuple[str, ...]:
     """Names of the Craig-Bampton interface coordinates, in the basis' order."""
     owner = {}
@@ -232,4 +280,6 @@ def _reduce(
         points.append(c)
         pmodes.append(Pbar)
         rotations.append(jnp.linalg.pinv(J, hermitian=True) @ moment)
-    return T, inv, 0.5 * (Kr + Kr.T), G, points, pmodes, rotations
+    w2 = reduction.normal_modes(M, K)[0]  # the free problem's extremes: is the frame held?
+    lowest = jax.lax.stop_gradient(jnp.stack([w2[0], w2[-1]]))
+    return T, inv, 0.5 * (Kr + Kr.T), G, points, pmodes, rotations, lowest

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
@@ -164,7 +165,7 @@ def test_the_link_runs_on_a_hub(link):
 
     fr = geometry.solution_frames(sol)  # drawn through the frame and the markers' centroids
     line = np.asarray(fr.beams["link"])
-    assert line.shape == (11, 3, 3)
+    assert line.shape == (11, 2, 3)  # the frame origin and the tip face
     np.testing.assert_allclose(
         line[-1, 1], np.asarray(sol.marker_position("link.tip"))[-1], atol=1e-12
     )
@@ -221,16 +222,81 @@ def test_fe_model_errors_name_what_is_wrong(tmp_path):
     fe = FEModel(nodes, M, K, {"root": [0], "tip": [1]}, "root")
     with pytest.raises(ValueError, match="FE body 'x': node set 'root' is the clamped one"):
         mbs.FEModalBody("x", fe, 1, markers=("root",))
+    with pytest.raises(ValueError, match="FE body 'x': the clamped set 'root' cannot hold"):
+        mbs.FEModalBody("x", fe, 1)
+    # four nodes: a clamped triangle and a tip node
+    X4 = np.array([[0.0, 0, 0], [0, 1, 0], [0, 0, 1], [1.0, 0, 0]])
+    M4, K4 = np.kron(np.eye(4), np.eye(3)), np.eye(12)
+    fe4 = FEModel(X4, M4, K4, {"root": [0, 1, 2], "tip": [3], "both": [2, 3]}, "root")
     with pytest.raises(ValueError, match="FE body 'x': mode 4 asked for, but its 3 free"):
-        mbs.FEModalBody("x", fe, 4)
-    # Abaqus coordinate format: row node, row dof, column node, column dof, value
+        mbs.FEModalBody("x", fe4, 4)
+    with pytest.raises(ValueError, match="FE body 'x': node set 'tip' is one node or nodes on"):
+        mbs.FEModalBody("x", fe4, 1, markers=("tip",))
+    with pytest.raises(ValueError, match="interface set 'both' shares nodes with the clamped"):
+        mbs.FEModalBody("x", fe4, 1, method="craig-bampton", interface=("both",))
+    K_loose = K4.copy()
+    K_loose[9:, 9:] = 0.0  # the tip node attached to nothing
+    with pytest.raises(ValueError, match="FE body 'x': the FE model moves as a rigid body"):
+        mbs.FEModalBody("x", FEModel(X4, M4, K_loose, {"root": [0, 1, 2]}, "root"), 1)
+    # Abaqus's matrix-input format: row node, row dof, column node, column dof, value
     path = tmp_path / "k.mtx"
     path.write_text("1,1, 1,1, 4.0\n2,3, 1,1, -1.5\n2,3, 2,3, 3.0\n")
     A = read_abaqus_matrix(path, 2)
     assert A[0, 0] == 4.0 and A[5, 0] == A[0, 5] == -1.5 and A[5, 5] == 3.0
+    path.write_text("10,1, 10,1, 4.0\n20,3, 10,1, -1.5\n")
+    B = read_abaqus_matrix(path, 2, labels=[10, 20])
+    assert B[0, 0] == 4.0 and B[5, 0] == -1.5
     path.write_text("1,4, 1,1, 4.0\n")
     with pytest.raises(ValueError, match="k.mtx:1: node or dof out of range"):
         read_abaqus_matrix(path, 2)
     path.write_text("1,1, 1,1\n")
     with pytest.raises(ValueError, match="k.mtx:1: expected 'row node, row dof"):
         read_abaqus_matrix(path, 2)
+
+
+def test_centrifugal_unit_cases_add_up_to_the_centrifugal_force():
+    """sum_c w_c(omega) f_c(x) = rho (|omega|^2 x - (omega . x) omega), at random points and
+    angular velocities."""
+    from jflex.fem.fe_model import centrifugal_unit_loads, centrifugal_weights
+
+    rng = np.random.default_rng(3)
+    x, rho = rng.normal(size=(7, 3)), rng.uniform(1.0, 2.0, size=7)
+    f = centrifugal_unit_loads(x, rho)
+    for _ in range(3):
+        omega = rng.normal(size=3)
+        got = np.einsum("c,cpi->pi", np.asarray(centrifugal_weights(jnp.asarray(omega))), f)
+        want = rho[:, None] * ((omega @ omega) * x - (x @ omega)[:, None] * omega[None, :])
+        np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
+
+
+def test_fe_body_inertia_and_markers_from_the_fe_data(link):
+    """At rest the invariants give the FE model's own mass integrals (sums over M_s, here in
+    numpy): mass, first moment, inertia about the frame origin and the coupling Nbar =
+    sum_pq M_s,pq Psi_q; the tip marker's position is its face's mean displacement and
+    its rotation the least-squares rotation of the face's nodes (numpy lstsq of
+    d_k - dbar = theta x r_k)."""
+    model, _ = link
+    body = mbs.FEModalBody("link", model, 4)
+    X = np.asarray(model.nodes)
+    Ms = np.asarray(model.mass)[0::3, 0::3]
+    inert = body.inertia(jnp.zeros(4))
+    mass = Ms.sum()
+    assert float(inert.mass) == pytest.approx(mass, rel=1e-12)
+    np.testing.assert_allclose(inert.first_moment, X.T @ Ms.sum(axis=1), rtol=1e-10, atol=1e-12)
+    uu = X.T @ Ms @ X
+    J = np.trace(uu) * np.eye(3) - uu
+    np.testing.assert_allclose(inert.inertia, J, rtol=1e-10, atol=1e-12 * np.abs(J).max())
+    Psi = np.asarray(body.node_modes)  # (n, 3, m)
+    np.testing.assert_allclose(inert.Nbar, np.einsum("pq,qim->im", Ms, Psi), atol=1e-10)
+    eta = jnp.asarray([0.3, -0.2, 0.1, 0.05])
+    r_tip, A_tip = body.marker_frame(eta, "tip")
+    tip = np.asarray(model.node_sets["tip"])
+    d = np.einsum("nim,m->ni", Psi[tip], np.asarray(eta))
+    np.testing.assert_allclose(r_tip, X[tip].mean(axis=0) + d.mean(axis=0), atol=1e-13)
+    r = X[tip] - X[tip].mean(axis=0)
+    # d_k - dbar = theta x r_k = -skew(r_k) theta
+    skew = lambda v: np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    A = np.concatenate([-skew(rk) for rk in r])
+    theta = np.linalg.lstsq(A, (d - d.mean(axis=0)).ravel(), rcond=None)[0]
+    np.testing.assert_allclose(body.marker_rotations["tip"] @ eta, theta, rtol=1e-8, atol=1e-14)
+    assert "tip_centre" not in body.marker_names()  # one node: no rotation of its own
