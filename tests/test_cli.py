@@ -543,3 +543,32 @@ def test_running_out_of_memory_is_a_clear_error():
     with pytest.raises(jax.errors.JaxRuntimeError, match="INTERNAL"):
         with out_of_memory_as_error(model, "the simulation"):
             raise jax.errors.JaxRuntimeError("INTERNAL: something else")
+
+
+def test_a_warning_is_one_line_of_the_report(tmp_path):
+    """Issue 19: a softer spin-up beam on one frame deflects past the single frame's range
+    (18.5 % of its length): the run warns once, as one line of its report ("warning
+    (Category): message", no source location), naming the body and the frames advice."""
+    r = _run_jflex(
+        [
+            "run",
+            "spin-up",
+            "--set",
+            "n_elements=1",
+            "--set",
+            "youngs_modulus=2e10",
+            "--t1",
+            "6",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in (r.stdout + r.stderr).splitlines() if "LargeDeflectionWarning" in ln]
+    assert len(lines) == 1
+    assert re.fullmatch(
+        r"warning \(LargeDeflectionWarning\): beam 'beam' deflected by 18\.\d % of its "
+        r"length, .*FlexibleBody\(\.\.\., frames=2\) \(--set frames=2, .*under 1 %",
+        lines[0],
+    ), lines[0]
+    assert ".py:" not in r.stderr  # no source location
