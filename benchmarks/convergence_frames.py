@@ -151,15 +151,18 @@ def exudyn_child(frames: int, configs: list[tuple[int, int]], repeats: int) -> d
     )
 
 
-def exudyn_comparison(frames: int, configs: list[tuple[int, int]], repeats: int) -> None:
+def _run_child(args: list[str], env: dict | None = None) -> dict:
+    """This script in a fresh process with `args`; its last stdout line, as JSON."""
     res = subprocess.run(
-        [sys.executable, __file__, "--exudyn-child", str(frames), str(repeats)]
-        + [f"{ne}:{ns}" for ne, ns in configs],
-        capture_output=True,
-        text=True,
-        check=True,
+        [sys.executable, __file__, *args], capture_output=True, text=True, env=env, check=True
     )
-    r = json.loads(res.stdout.strip().splitlines()[-1])
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def exudyn_comparison(frames: int, configs: list[tuple[int, int]], repeats: int) -> None:
+    r = _run_child(
+        ["--exudyn-child", str(frames), str(repeats)] + [f"{ne}:{ns}" for ne, ns in configs]
+    )
     print(
         f"\nSpatial manipulator in process, medians of {repeats} warm runs; errors of tip_y_b,"
         " tip_z_b against the reference (largest of the two) [m]"
@@ -246,14 +249,7 @@ def main():
     for example, cases in (("spin-up", a.spin_up), ("spatial-manipulator", a.manipulator)):
         for k, step in cases:
             env = {**os.environ, "JFLEX_NO_CACHE": "1"}
-            res = subprocess.run(
-                [sys.executable, __file__, "--child", example, str(k), str(step or "default")],
-                capture_output=True,
-                text=True,
-                env=env,
-                check=True,
-            )
-            r = json.loads(res.stdout.strip().splitlines()[-1])
+            r = _run_child(["--child", example, str(k), str(step or "default")], env)
             print(
                 f"{example:20s} k={k:<2d} {r['elements']:2d} el."
                 + (f" (step {step} s)" if step else "")

@@ -133,9 +133,7 @@ class FEModalBody(AbstractModalBody):
             else tuple(markers)
         )
         sets = tuple(model.node_sets[k] for k in marker_names)
-        out = _reduce(
-            model, sel, cb, available, tuple(int(c) for c in free), sets, bool(stiffening)
-        )
+        out = _reduce(model, sel, cb, tuple(int(c) for c in free), sets, bool(stiffening))
         T, self.invariants, self.stiffness, self.geometric_stiffness = out[:4]
         points, pmodes, rotations, lowest = out[4:]
         try:
@@ -239,7 +237,6 @@ def _reduce(
     model: FEModel,
     sel: tuple[int, ...],
     interface: tuple[int, ...],
-    available: int,
     free: tuple[int, ...],
     sets: tuple[tuple[int, ...], ...],
     stiffening: bool,
@@ -250,8 +247,9 @@ def _reduce(
     M = model.mass[np.ix_(free, free)]
     K = model.stiffness[np.ix_(free, free)]
     idx = np.asarray(sel) - 1
+    w2, Phi = reduction.normal_modes(M, K)  # its extremes say whether the frame is held
     if not interface:
-        Tf = reduction.free_interface_basis(M, K, available)[:, idx]
+        Tf = Phi[:, idx]  # free_interface_basis, from the one eigenproblem
     else:
         n = max(sel)
         Tf = reduction.craig_bampton_basis(M, K, interface, n)
@@ -280,6 +278,5 @@ def _reduce(
         points.append(c)
         pmodes.append(Pbar)
         rotations.append(jnp.linalg.pinv(J, hermitian=True) @ moment)
-    w2 = reduction.normal_modes(M, K)[0]  # the free problem's extremes: is the frame held?
     lowest = jax.lax.stop_gradient(jnp.stack([w2[0], w2[-1]]))
     return T, inv, 0.5 * (Kr + Kr.T), G, points, pmodes, rotations, lowest
