@@ -21,7 +21,8 @@ reduced body adds ``sum_c w_c(omega) T^T K_G,c T`` to its stiffness (stress stif
 unit loads).
 
 Readers: :func:`read_matrix_market` (scipy.io) and :func:`read_abaqus_matrix` (Abaqus
-``*MATRIX GENERATE`` output in its default matrix-input format).
+``*MATRIX GENERATE`` output in its default matrix-input format); Nastran's OP4 and bulk
+data in :mod:`jflex.fem.nastran`.
 
 The centrifugal load is taken about the frame's origin for the frame's angular velocity:
 the loads of the origin's own acceleration (a hub radius), of the angular acceleration,
