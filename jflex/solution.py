@@ -62,7 +62,7 @@ class Solution(eqx.Module):
                 )
             else:
                 r, what = (
-                    stiffening_ratios(model, self.q_end),
+                    stiffening_ratios(model, self.q_end, self.qd_end, self.t_end),
                     f"stiffening ratio {{:.3g}} > {s_lim:g}",
                 )
             worst = int(jnp.argmax(r))

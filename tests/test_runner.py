@@ -26,7 +26,12 @@ def _failure_message(name: str, formulation: str = "nonlinear") -> str:
     model = spin_up_beam(n_elements=1, formulation=formulation)
     q = np.zeros(model.n_coords)
     sol = types.SimpleNamespace(
-        result=result_code(name), t_end=0.25, model=model, limits=(0.1, 0.05), q_end=q
+        result=result_code(name),
+        t_end=0.25,
+        model=model,
+        limits=(0.1, 0.05),
+        q_end=q,
+        qd_end=q,
     )
     return Solution.failure_message(sol)
 

@@ -13,6 +13,7 @@ loop over elements is traced, so compile time does not grow with the element cou
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Sequence
 from typing import Literal
@@ -444,6 +445,16 @@ class Beam(eqx.Module):
         """K_f q_f (nf,) element by element (O(nf); the same as ``stiffness() @ q_f``)."""
         d = self.element_dofs(q_f)
         return structured.scatter(self, jnp.einsum("eab,eb->ea", self.element_stiffness(), d))
+
+    def with_formulation(self, formulation: Literal["linear", "nonlinear"]) -> "Beam":
+        """This beam with another formulation (everything else shared)."""
+        if formulation not in FORMULATIONS:
+            raise ValueError(
+                f"Beam: unknown formulation {formulation!r}; choose one of {FORMULATIONS}"
+            )
+        out = copy.copy(self)
+        object.__setattr__(out, "formulation", formulation)  # a static field
+        return out
 
     def with_stiffness(self) -> "Beam":
         """This beam with K_f and its element matrices assembled once and kept

@@ -46,12 +46,21 @@ def read_op4(path: str | Path) -> dict[str, np.ndarray]:
         data = gzip.decompress(data)
     if not data:
         raise ValueError(f"{path}: empty OP4 file")
-    for endian in "<>":
-        if len(data) >= 4 and struct.unpack(endian + "i", data[:4])[0] == 24:
-            return _read_binary(path, data, endian)
+    binary = [e for e in "<>" if len(data) >= 4 and struct.unpack(e + "i", data[:4])[0] == 24]
     if len(data) >= 4 and 48 in (struct.unpack(e + "i", data[:4])[0] for e in "<>"):
         raise ValueError(f"{path}: 64-bit binary OP4 is not supported; write it as text")
-    return _read_text(path, data.decode("ascii", errors="replace").splitlines())
+    if binary:
+        matrices = _read_binary(path, data, binary[0])
+    else:
+        matrices = _read_text(path, data.decode("ascii", errors="replace").splitlines())
+    out: dict[str, np.ndarray] = {}
+    for name, A in matrices:
+        if name in out:
+            raise ValueError(f"{path}: matrix {name!r} appears twice")
+        out[name] = A
+    if not out:
+        raise ValueError(f"{path}: no matrices in the OP4 file")
+    return out
 
 
 def _matrix(path, name, ncols, nrows, ntype):
@@ -84,7 +93,7 @@ _FORMAT = re.compile(r"(\d+)\s*[EDG]\s*(\d+)\s*\.\s*(\d+)", re.IGNORECASE)
 
 
 def _read_text(path, lines):
-    out: dict[str, np.ndarray] = {}
+    """(name, matrix) of each matrix of a text OP4 file."""
     i = 0
 
     def ints(k):
@@ -157,12 +166,7 @@ def _read_text(path, lines):
                     row = head_ints[0] - 65536 * (words + 1)
                 reals, i = values(i + 1)
                 _store(path, A, name, icol, row, _numbers(reals, ntype))
-        if name in out:
-            raise ValueError(f"{path}: matrix {name!r} appears twice")
-        out[name] = A
-    if not out:
-        raise ValueError(f"{path}: no matrices in the OP4 file")
-    return out
+        yield name, A
 
 
 # --------------------------------------------------------------------------- binary OP4
@@ -183,7 +187,7 @@ def _records(path, data, endian):
 
 
 def _read_binary(path, data, endian):
-    out: dict[str, np.ndarray] = {}
+    """(name, matrix) of each matrix of a binary OP4 file."""
     records = _records(path, data, endian)
     for head in records:
         if len(head) != 24:
@@ -222,12 +226,7 @@ def _read_binary(path, data, endian):
                 reals = struct.unpack_from(f"{real[0]}{n}{real[1]}", body, k)
                 k += 4 * words
                 _store(path, A, name, icol, row, _numbers(reals, ntype))
-        if name in out:
-            raise ValueError(f"{path}: matrix {name!r} appears twice")
-        out[name] = A
-    if not out:
-        raise ValueError(f"{path}: no matrices in the OP4 file")
-    return out
+        yield name, A
 
 
 # ------------------------------------------------------------------------------------ BDF

@@ -153,9 +153,19 @@ class AbstractBody(eqx.Module):
         from its small-deformation range (0 for a rigid body)."""
 
     @abc.abstractmethod
-    def stiffening_ratio(self, q_f: Float[Array, " nf"]) -> Float[Array, ""]:
+    def stiffening_ratio(
+        self, q_f: Float[Array, " nf"], omega: Float[Array, "3"]
+    ) -> Float[Array, ""]:
         """Ratio [-] of the geometric-stiffening energy the body's model leaves out to its
-        bending energy (0 where the model includes it, and for a rigid body)."""
+        elastic (bending) energy, at elastic coordinates q_f and the body frame's angular
+        velocity omega [rad/s] (body axes; zeros unless :attr:`stiffening_needs_spin`);
+        0 where the model includes the stiffening, and for a rigid body."""
+
+    @property
+    def stiffening_needs_spin(self) -> bool:
+        """Whether :meth:`stiffening_ratio` reads omega (static): the monitors then compute
+        the body's angular velocity (False: a beam's ratio reads its axial strain)."""
+        return False
 
     @abc.abstractmethod
     def deformation_advice(self) -> str:
@@ -320,7 +330,7 @@ class RigidBody(AbstractBody):
     def deformation_ratio(self, q_f):
         return jnp.zeros(())
 
-    def stiffening_ratio(self, q_f):
+    def stiffening_ratio(self, q_f, omega):
         return jnp.zeros(())
 
     def deformation_advice(self):
@@ -515,7 +525,7 @@ class FlexibleBody(AbstractBody):
         ]
         return jnp.max(jnp.stack(ratios))
 
-    def stiffening_ratio(self, q_f):
+    def stiffening_ratio(self, q_f, omega):
         """:meth:`jflex.fem.Beam.stiffening_ratio` for the linear formulation (the largest of
         the pieces' with several frames; 0 for the nonlinear formulation, which includes the
         stiffening)."""

@@ -41,7 +41,8 @@ class FEModalBody(AbstractModalBody):
       one, of three or more nodes not on a line), at the set's centroid with its
       least-squares small rotation.
     - `stiffening`: add the model's geometric stiffness of the unit centrifugal cases
-      (only if the model has it).
+      (only if the model has it); False leaves it out (a linear body, as the linear peers'),
+      and the run monitors what it leaves out (:meth:`stiffening_ratio`).
     - `damping_mass` [1/s], `damping_stiffness` [s]: Rayleigh damping.
     - `length` [m]: the body's characteristic length for the deformation ratio (default
       the diagonal of the nodes' bounding box).
@@ -53,6 +54,7 @@ class FEModalBody(AbstractModalBody):
     invariants: invariants.ModalInvariants
     stiffness: Float[Array, "m m"]
     geometric_stiffness: Float[Array, "6 m m"] | None
+    monitor_stiffness: Float[Array, "6 m m"] | None
     damping_mass: Float[Array, ""]
     damping_stiffness: Float[Array, ""]
     node_modes: Float[Array, "n 3 m"]
@@ -133,8 +135,10 @@ class FEModalBody(AbstractModalBody):
             else tuple(markers)
         )
         sets = tuple(model.node_sets[k] for k in marker_names)
-        out = _reduce(model, sel, cb, tuple(int(c) for c in free), sets, bool(stiffening))
-        T, self.invariants, self.stiffness, self.geometric_stiffness = out[:4]
+        out = _reduce(model, sel, cb, tuple(int(c) for c in free), sets)
+        T, self.invariants, self.stiffness, G = out[:4]
+        # with stiffening off, the geometric stiffness is the monitor's (what is left out)
+        self.geometric_stiffness, self.monitor_stiffness = (G, None) if stiffening else (None, G)
         points, pmodes, rotations, lowest = out[4:]
         try:
             low, high = (float(x) for x in lowest)
@@ -182,10 +186,12 @@ class FEModalBody(AbstractModalBody):
         d = jnp.einsum("nim,m->ni", self.node_modes, q_f)
         return jnp.max(jnp.linalg.norm(d, axis=1)) / self.length
 
-    def stiffening_ratio(self, q_f):
-        """0: the stiffening is the model's geometric stiffness, included where given (the
-        monitor cannot see what a body without it leaves out)."""
-        return jnp.zeros((), dtype=q_f.dtype)
+    def stiffening_ratio(self, q_f, omega):
+        """With `stiffening` off, :meth:`spin_stiffening_ratio` of the model's geometric
+        stiffness (the stress stiffening it leaves out); 0 where it is included, and for a
+        model without geometric stiffness (there is nothing to measure what it leaves out
+        with)."""
+        return self.spin_stiffening_ratio(q_f, omega)
 
     def deformation_advice(self):
         return ""
@@ -239,7 +245,6 @@ def _reduce(
     interface: tuple[int, ...],
     free: tuple[int, ...],
     sets: tuple[tuple[int, ...], ...],
-    stiffening: bool,
 ):
     """The basis (3n, m), invariants, reduced stiffness, reduced geometric stiffness (or
     None) and the markers' centroids, modes and rotation modes: one compiled program."""
@@ -258,7 +263,7 @@ def _reduce(
     T = jnp.zeros((3 * model.n_nodes, m), dtype=Tf.dtype).at[free].set(Tf)
     Kr = Tf.T @ K @ Tf
     G = None
-    if stiffening and model.geometric_stiffness is not None:
+    if model.geometric_stiffness is not None:
         G = jnp.einsum("ia,cij,jb->cab", T, model.geometric_stiffness, T)
         G = 0.5 * (G + jnp.swapaxes(G, 1, 2))
     Psi = T.reshape(model.n_nodes, 3, m)

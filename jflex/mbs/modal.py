@@ -60,6 +60,7 @@ class AbstractModalBody(AbstractBody):
     invariants: eqx.AbstractVar[invariants.ModalInvariants]
     stiffness: eqx.AbstractVar[Float[Array, "m m"]]
     geometric_stiffness: eqx.AbstractVar[Float[Array, "6 m m"] | None]
+    monitor_stiffness: eqx.AbstractVar[Float[Array, "6 m m"] | None]
     damping_mass: eqx.AbstractVar[Float[Array, ""]]
     damping_stiffness: eqx.AbstractVar[Float[Array, ""]]
     coordinate_names: eqx.AbstractVar[tuple[str, ...]]
@@ -83,6 +84,25 @@ class AbstractModalBody(AbstractBody):
             return self.stiffness
         w = fe_model.centrifugal_weights(omega)
         return self.stiffness + jnp.einsum("c,cab->ab", w, self.geometric_stiffness)
+
+    @property
+    def stiffening_needs_spin(self) -> bool:
+        return self.monitor_stiffness is not None
+
+    def spin_stiffening_ratio(
+        self, q_f: Float[Array, " m"], omega: Float[Array, "3"]
+    ) -> Float[Array, ""]:
+        """``|eta^T G(omega) eta| / (eta^T K_r eta)`` with ``G(omega) = sum_c w_c(omega)
+        G_c`` the `monitor_stiffness` (the unit centrifugal cases' geometric stiffness that
+        the body leaves out): the stiffening energy it leaves out at angular velocity omega
+        relative to its elastic energy; for a state in one mode, the relative rise of that
+        mode's squared frequency it misses (a Southwell coefficient times Omega^2 /
+        omega_k^2). 0 without a monitor stiffness, and at eta = 0."""
+        if self.monitor_stiffness is None:
+            return jnp.zeros((), dtype=q_f.dtype)
+        G = jnp.einsum("c,cab->ab", fe_model.centrifugal_weights(omega), self.monitor_stiffness)
+        num, den = jnp.abs(q_f @ G @ q_f), q_f @ self.stiffness @ q_f
+        return jnp.where(den > 0, num / jnp.where(den > 0, den, 1.0), 0.0)
 
     def terms(self, A, omega, q_f, q_f_dot, gravity):
         inert, sums = self.invariants.inertia_and_velocity_terms(omega, q_f, q_f_dot)
@@ -178,6 +198,7 @@ class ModalBody(AbstractModalBody):
     invariants: invariants.ModalInvariants
     stiffness: Float[Array, "m m"]
     geometric_stiffness: None
+    monitor_stiffness: Float[Array, "6 m m"] | None
     damping_mass: Float[Array, ""]
     damping_stiffness: Float[Array, ""]
     marker_fractions: dict[str, float] = eqx.field(static=True)
@@ -223,7 +244,7 @@ class ModalBody(AbstractModalBody):
                 f"{who} mode {max(sel)} asked for, but the beam's {beam.n_coords} coordinates "
                 f"have {available} {'fixed-interface ' if cb else ''}modes"
             )
-        beam, T, self.invariants = _reduce(beam, sel, cb, available)
+        beam, T, self.invariants, self.monitor_stiffness = _reduce(beam, sel, cb, available)
         self.name = name
         self.method = method
         self.beam = beam
@@ -282,12 +303,18 @@ class ModalBody(AbstractModalBody):
         tr = self.beam.nodal(self.coordinates_of(q_f))[:, :3]
         return jnp.max(jnp.linalg.norm(tr, axis=1)) / self.beam.length
 
-    def stiffening_ratio(self, q_f):
-        """The beam's (:meth:`jflex.fem.Beam.stiffening_ratio`) for the linear formulation;
-        0 for the nonlinear one, whose invariants include the stiffening."""
+    def stiffening_ratio(self, q_f, omega):
+        """For the linear formulation the larger of the beam's ratio at ``T eta``
+        (:meth:`jflex.fem.Beam.stiffening_ratio`: the axial strain through the slopes) and
+        :meth:`spin_stiffening_ratio` (the centrifugal foreshortening it leaves out: a few
+        bending modes carry no axial strain); 0 for the nonlinear formulation, whose
+        invariants include the stiffening."""
         if self.beam.formulation != "linear":
             return jnp.zeros(())
-        return self.beam.stiffening_ratio(self.coordinates_of(q_f))
+        return jnp.maximum(
+            self.beam.stiffening_ratio(self.coordinates_of(q_f)),
+            self.spin_stiffening_ratio(q_f, omega),
+        )
 
     def deformation_advice(self):
         if self.beam.formulation == "linear":
@@ -308,44 +335,60 @@ class ModalBody(AbstractModalBody):
         return centre_line_deflection(self.beam, self.centre_line(q_f, per_element), per_element)
 
 
-def _beam_invariants(beam: Beam, T: Float[Array, "nf m"]) -> invariants.ModalInvariants:
-    """The invariants of the beam's quadrature mass points in the coordinates eta of T.
+def _beam_invariants(beam: Beam, T: Float[Array, "nf m"]):
+    """The invariants of the beam's quadrature mass points in the coordinates eta of T,
+    and for the linear formulation the reduced geometric stiffness (6, m, m) of the six
+    unit centrifugal cases that it leaves out (for its stiffening monitor; None for the
+    nonlinear formulation, whose invariants include it).
 
     The points' positions are exactly quadratic in q_f (the foreshortening), so their
     value X, modes Psi and quadratic term H follow from the positions at a few states by
     polarisation, in one vmapped evaluation: ``f(0)``, ``f(+-s_a e_a)`` and
     ``f(s_a e_a + s_b e_b)``, each mode scaled so that its largest coordinate is the beam's
-    length (differences of O(L) positions: round-off ~1e-15 relative)."""
+    length (differences of O(L) positions: round-off ~1e-15 relative).
+
+    The stiffening the linear formulation leaves out is that of the foreshortening under
+    the centrifugal force: the part of ``-1/2 sum_p m_p |omega x r_p|^2`` in ``H``, with
+    the Hessian ``-sum_p m_p f_x(X_p) H_p`` for the centrifugal acceleration
+    ``f = |omega|^2 X - (omega . X) omega = sum_c w_c(omega) f_c(X)``, whose x components
+    in the six unit cases (:mod:`jflex.fem.fe_model`) are ``(0, X_x, X_x, -X_y, -X_z, 0)``."""
     m = T.shape[1]
     quadratic = beam.formulation == "nonlinear"
     # any scale gives the same polynomial (exactly quadratic): not differentiated
     s = jax.lax.stop_gradient(beam.length / jnp.max(jnp.abs(T), axis=0))  # (m,)
     E = jnp.diag(s)
     a, b = np.triu_indices(m, 1)
-    states = [jnp.zeros((1, m), dtype=T.dtype), E, -E]
-    if quadratic:
-        states.append(E[a] + E[b])
-    f = jax.vmap(lambda eta: beam.points(T @ eta))(jnp.concatenate(states))  # (S, P, 3)
+    states = [jnp.zeros((1, m), dtype=T.dtype), E, -E, E[a] + E[b]]
+    # the nonlinear formulation's points for H (the linear one's have none): X and Psi are
+    # the same (the foreshortening is quadratic), H is in the invariants or the monitor's
+    nonlinear = beam if quadratic else beam.with_formulation("nonlinear")
+    f = jax.vmap(lambda eta: nonlinear.points(T @ eta))(jnp.concatenate(states))  # (S, P, 3)
     X, plus, minus = f[0], f[1 : m + 1], f[m + 1 : 2 * m + 1]
     Psi = jnp.moveaxis((plus - minus) / (2.0 * s[:, None, None]), 0, -1)  # (P, 3, m)
-    H = None
+    diag = (plus[..., 0] + minus[..., 0] - 2.0 * X[None, :, 0]) / (s**2)[:, None]  # (m, P)
+    pair = f[2 * m + 1 :, :, 0] - plus[a, :, 0] - plus[b, :, 0] + X[None, :, 0]
+    H = jnp.zeros((m, m) + X.shape[:1], dtype=T.dtype)
+    H = H.at[np.arange(m), np.arange(m)].set(diag)
+    H = H.at[a, b].set(pair / (s[a] * s[b])[:, None])
+    H = H.at[b, a].set(pair / (s[a] * s[b])[:, None])
+    H = jnp.moveaxis(H, -1, 0)  # (P, m, m)
+    mp = beam.point_masses()
+    g = invariants.features(X, Psi, H if quadratic else None)
+    inv = invariants.ModalInvariants(invariants.gram(g, mp), m, quadratic)
     if quadratic:
-        diag = (plus[..., 0] + minus[..., 0] - 2.0 * X[None, :, 0]) / (s**2)[:, None]  # (m, P)
-        pair = f[2 * m + 1 :, :, 0] - plus[a, :, 0] - plus[b, :, 0] + X[None, :, 0]
-        H = jnp.zeros((m, m) + X.shape[:1], dtype=T.dtype)
-        H = H.at[np.arange(m), np.arange(m)].set(diag)
-        H = H.at[a, b].set(pair / (s[a] * s[b])[:, None])
-        H = H.at[b, a].set(pair / (s[a] * s[b])[:, None])
-        H = jnp.moveaxis(H, -1, 0)  # (P, m, m)
-    g = invariants.features(X, Psi, H)
-    return invariants.ModalInvariants(invariants.gram(g, beam.point_masses()), m, quadratic)
+        return inv, None
+    zero = jnp.zeros_like(X[:, 0])
+    fx = jnp.stack([zero, X[:, 0], X[:, 0], -X[:, 1], -X[:, 2], zero])  # (6, P)
+    G = -jnp.einsum("cp,p,pab->cab", fx, mp, H)
+    return inv, 0.5 * (G + jnp.swapaxes(G, 1, 2))
 
 
 @eqx.filter_jit
 def _reduce(beam: Beam, sel: tuple[int, ...], interface: tuple[int, ...], available: int):
     """The beam with its stiffness kept, the basis (nf, m) of the selected mode numbers
-    (and the interface's constraint modes) and the invariants in its coordinates: one
-    compiled program."""
+    (and the interface's constraint modes), the invariants in its coordinates and the
+    linear formulation's monitor stiffness (:func:`_beam_invariants`): one compiled
+    program."""
     beam = beam.with_stiffness()
     M = beam.inertia(jnp.zeros(beam.n_coords)).M_ff  # element-level sums: O(ne nf) memory
     K = beam.stiffness()
@@ -357,7 +400,7 @@ def _reduce(beam: Beam, sel: tuple[int, ...], interface: tuple[int, ...], availa
         n = max(sel)
         T = reduction.craig_bampton_basis(M, K, interface, n, families)
         T = T[:, np.concatenate([idx, n + np.arange(len(interface))])]
-    return beam, T, _beam_invariants(beam, T)
+    return beam, T, *_beam_invariants(beam, T)
 
 
 def _families(beam: Beam) -> np.ndarray:

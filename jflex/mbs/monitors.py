@@ -10,6 +10,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._results import RESULTS
+from .assemble import body_velocities
 from .model import Model
 
 
@@ -24,23 +25,38 @@ def deformation_ratios(model: Model, q: Float[Array, " n"]) -> Float[Array, " nb
     return jnp.stack(out) if out else jnp.zeros(0)
 
 
-def stiffening_ratios(model: Model, q: Float[Array, " n"]) -> Float[Array, " nb"]:
-    """:meth:`~jflex.mbs.AbstractBody.stiffening_ratio` of each flexible body (for a beam
-    with the linear formulation :meth:`jflex.fem.Beam.stiffening_ratio`; 0 for nonlinear
-    beams)."""
-    out = [
-        b.stiffening_ratio(q[a:e])
-        for b, (a, e) in zip(model.bodies, model.topology.elastic_slices)
+def stiffening_ratios(
+    model: Model, q: Float[Array, " n"], qd: Float[Array, " n"], t: Float[Array, ""]
+) -> Float[Array, " nb"]:
+    """:meth:`~jflex.mbs.AbstractBody.stiffening_ratio` of each flexible body at the state
+    (q, qd) at time t (for a beam with the linear formulation
+    :meth:`jflex.fem.Beam.stiffening_ratio`; 0 for nonlinear beams). The bodies' angular
+    velocities are computed only where a body reads them
+    (:attr:`~jflex.mbs.AbstractBody.stiffening_needs_spin`)."""
+    flexible = [
+        (i, b, q[a:e])
+        for i, (b, (a, e)) in enumerate(zip(model.bodies, model.topology.elastic_slices))
         if b.is_flexible
     ]
-    return jnp.stack(out) if out else jnp.zeros(0)
+    if not flexible:
+        return jnp.zeros(0)
+    zero = jnp.zeros(3, dtype=q.dtype)
+    velocities = None
+    if any(b.stiffening_needs_spin for _, b, _ in flexible):
+        velocities = body_velocities(model, q, qd, t)
+    out = [
+        b.stiffening_ratio(qf, velocities[i][3:6] if b.stiffening_needs_spin else zero)
+        for i, b, qf in flexible
+    ]
+    return jnp.stack(out)
 
 
-def monitor_code(model, y, limit, stiff_limit):
-    """RESULTS code of the monitors for a state y (successful when acceptable)."""
+def monitor_code(model, t, y, limit, stiff_limit):
+    """RESULTS code of the monitors for a state y = (q, qd) at time t (successful when
+    acceptable)."""
     n = model.n_coords
     code = jnp.asarray(RESULTS.successful._value, dtype=jnp.int32)
-    r = stiffening_ratios(model, y[:n])
+    r = stiffening_ratios(model, y[:n], y[n:], t)
     if stiff_limit is not None and r.size:
         code = jnp.where(jnp.any(r > stiff_limit), RESULTS.stiffening_limit._value, code)
     r = deformation_ratios(model, y[:n])

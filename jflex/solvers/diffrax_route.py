@@ -160,7 +160,7 @@ def _integrate(
         return jnp.any(r > limit) if (limit is not None and r.size) else False
 
     def unstiffened(t, y, args, **kwargs):
-        r = stiffening_ratios(model, y[:n])
+        r = stiffening_ratios(model, y[:n], y[n:], t)
         return jnp.any(r > stiff_limit) if (stiff_limit is not None and r.size) else False
 
     event = diffrax.Event((non_finite, too_deformed, unstiffened))

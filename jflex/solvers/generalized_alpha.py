@@ -472,7 +472,7 @@ def _integrate_jit(model, y0, ts, bounds, method, max_steps, limit, stiff_limit,
         bounds,
         method,
         max_steps,
-        lambda q, y: monitor_code(model, y, limit, stiff_limit),
+        lambda t, y: monitor_code(model, t, y, limit, stiff_limit),
         mode=mode,
         progress=progress,
     )
@@ -501,7 +501,7 @@ def integrate(
     progress=False,
 ):
     """Integrate from bounds[0] to bounds[-1], restarting at the interior `bounds`
-    (driver jumps) with the generalized momentum conserved. `monitors(q, y) -> code`
+    (driver jumps) with the generalized momentum conserved. `monitors(t, y) -> code`
     returns a RESULTS code (successful when the state y = (q, qd) is acceptable). `mode`:
     "reverse" (checkpointed loop) or "forward" (plain loop); `progress`: print the
     simulated time each time another 1/100 of the run is done (a host callback, compiled
@@ -651,7 +651,7 @@ def integrate(
         # model's (a NaN force, parameter or state), not the step's: non_finite
         failed_code = jnp.where(pd["non_finite"], RESULTS.non_finite._value, failed_code)
         code = jnp.where(collapsed, failed_code, success)
-        mon = monitors(q, y_new)
+        mon = monitors(t1, y_new)
         code = jnp.where(accept & (code == success), mon, code)
         keep = accept & (code == success)
         # save at the next save time if this step reached it (steps end exactly on the

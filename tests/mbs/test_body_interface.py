@@ -106,7 +106,7 @@ class SpringMass(mbs.AbstractBody):
     def deformation_ratio(self, q_f):
         return jnp.abs(q_f[0]) / self.length
 
-    def stiffening_ratio(self, q_f):
+    def stiffening_ratio(self, q_f, omega):
         return jnp.zeros(())
 
     def deformation_advice(self):
@@ -157,7 +157,7 @@ def test_the_new_body_is_in_the_model_and_the_monitors(swing):
     assert stretch.max() > 0.2 * L
     r = np.asarray([deformation_ratios(model, q)[0] for q in swing.q])
     np.testing.assert_array_equal(r, np.abs(stretch) / L)
-    assert float(stiffening_ratios(model, swing.q[-1])[0]) == 0.0
+    assert float(stiffening_ratios(model, swing.q[-1], swing.qd[-1], swing.ts[-1])[0]) == 0.0
     # its energy is in the outputs: a conservative swing
     E = np.asarray(swing.total_energy())
     np.testing.assert_allclose(E, E[0], atol=1e-4 * G)

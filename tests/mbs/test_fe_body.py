@@ -141,6 +141,22 @@ def test_the_spinning_link_stiffens_as_the_beam_does(link):
     np.testing.assert_allclose(southwell(fe), southwell(beam_flap), rtol=0.03)
     assert np.all(np.diff(fe) > 0)
     np.testing.assert_allclose(fe_lin, fe_lin[0], rtol=1e-3)
+    # the body without the geometric stiffness monitors what it leaves out: in its first
+    # flapwise mode, the relative rise of w^2 that the stiffened body shows in its Campbell
+    # diagram (the monitor is first order in Omega^2, the rise is not quite: measured
+    # 0.0639 against 0.0638 at 60 rad/s, 0.256 against 0.255 at 120 rad/s)
+    z = (np.asarray(flat.node_modes) ** 2).sum(axis=0)  # (3, m): each mode's x, y, z parts
+    k = int(np.flatnonzero(z[2] > z[0] + z[1])[0])
+    e = jnp.zeros(flat.n_coords).at[k].set(1.0)
+    spin = [jnp.asarray([0.0, 0.0, w]) for w in speeds[1:]]
+    left_out = np.array([float(flat.stiffening_ratio(e, w)) for w in spin])
+    rise = fe[1:] ** 2 / fe[0] ** 2 - 1.0
+    assert left_out[0] == pytest.approx(rise[0], rel=0.005)
+    assert left_out[1] == pytest.approx(rise[1], rel=0.01)
+    assert flat.stiffening_needs_spin and not body.stiffening_needs_spin
+    assert float(body.stiffening_ratio(e, spin[1])) == 0.0  # included: nothing left out
+    bare = FEModel(model.nodes, model.mass, model.stiffness, model.node_sets, "clamped")
+    assert not mbs.FEModalBody("link", bare, 6).stiffening_needs_spin
 
 
 def test_the_link_runs_on_a_hub(link):

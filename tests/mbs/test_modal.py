@@ -46,6 +46,7 @@ def _both(nodal, modal, eta, eta_dot):
     v_m = jnp.concatenate([v[:6], eta_dot])
     a_m = jnp.linspace(-1.0, 1.0, 6 + eta.size)
     f = jnp.asarray([1.0, -2.0, 0.5])
+    w0 = jnp.zeros(3)  # at rest the reduced linear body's monitor is the beam's, projected
     pairs = {
         "terms M": (
             Tb.T @ nodal.terms(A, omega, q, qd, g)[0] @ Tb,
@@ -70,7 +71,7 @@ def _both(nodal, modal, eta, eta_dot):
         "strain energy": (nodal.strain_energy(q), modal.strain_energy(eta)),
         "tip": (nodal.elastic_displacement(q, 1.0), modal.elastic_displacement(eta, 1.0)),
         "deformation ratio": (nodal.deformation_ratio(q), modal.deformation_ratio(eta)),
-        "stiffening ratio": (nodal.stiffening_ratio(q), modal.stiffening_ratio(eta)),
+        "stiffening ratio": (nodal.stiffening_ratio(q, w0), modal.stiffening_ratio(eta, w0)),
     }
     return pairs
 
@@ -121,6 +122,33 @@ def test_a_few_modes_keep_the_lowest_frequencies():
     picked = mbs.ModalBody("b", beam, (2, 5)).mode_report()
     np.testing.assert_allclose(picked.frequencies, full[np.array([1, 4])], rtol=1e-10)
     assert mbs.ModalBody("b", beam, (2, 5)).elastic_coordinate_names() == ("mode2", "mode5")
+
+
+def test_the_linear_reduced_body_monitors_the_stiffening_it_leaves_out():
+    """A few bending modes carry no axial strain, so the beam's own monitor (the axial
+    force through the slopes) cannot see the centrifugal stiffening that the linear
+    formulation leaves out; the reduced body measures it from its angular velocity. In one
+    bending mode k the ratio is the relative rise of that mode's squared frequency it
+    misses, S_k Omega^2 / w_k^2, with the Southwell coefficients of the uniform cantilever
+    spun about its root, S_1 = 1.1933 and S_2 = 6.479 (Wright et al. 1982; both bending
+    planes alike). The linear spin-up on 4 modes then stops as the nodal linear beam does
+    (paper 4.1, after about 4 s), where it ran on blind before."""
+    model = spin_up_beam(formulation="linear", n_elements=10, modes=4)
+    body = model.body("beam")
+    assert body.stiffening_needs_spin
+    w2 = np.diag(np.asarray(body.stiffness))  # mass-normalised modes: K_r = diag(w^2)
+    omega = jnp.asarray([0.0, 0.0, 2.0])
+    ratio = eqx.filter_jit(lambda b, e: b.spin_stiffening_ratio(e, omega))
+    S = np.array([float(ratio(body, jnp.eye(4)[k])) * w2[k] / 4.0 for k in range(4)])
+    np.testing.assert_allclose(S, [1.1933, 1.1933, 6.479, 6.479], rtol=2e-3)
+    assert float(ratio(body, jnp.zeros(4))) == 0.0
+    nonlinear = spin_up_beam(n_elements=10, modes=4).body("beam")
+    assert not nonlinear.stiffening_needs_spin
+    sol = jflex.simulate(model, 6.0, ts=np.linspace(0.0, 6.0, 13), throw=False)
+    assert not sol.ok and "stiffening" in sol.message
+    assert 3.5 < float(sol.t_end) < 5.0
+    qf = model.elastic_coords(sol.q_end, "beam")
+    assert float(body.beam.stiffening_ratio(body.coordinates_of(qf))) < 1e-6  # blind
 
 
 def test_modal_body_errors_name_the_body():

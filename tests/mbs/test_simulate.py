@@ -168,7 +168,7 @@ def test_linear_spin_up_reports_stiffening_limit(linear_spin_up):
     _check_saved_values(sol)
     # the state where it stopped is returned, past the monitor's limit there
     assert np.all(np.isfinite(np.asarray(sol.q_end)))
-    r = float(np.max(stiffening_ratios(model, sol.q_end)))
+    r = float(np.max(stiffening_ratios(model, sol.q_end, sol.qd_end, sol.t_end)))
     assert r > 0.05
     # and the deflection is still small: it is the missing physics, not a blow-up
     assert float(np.max(deformation_ratios(model, sol.q_end))) < 0.05
