@@ -21,9 +21,9 @@ class RESULTS(eqx.Enumeration):
         "(see `deformation_limit`); the solution is no longer physical."
     )
     stiffening_limit = (
-        "A beam with the linear formulation reached the point where the geometric "
-        "stiffening it neglects is no longer small (see `stiffening_limit`): its answer is "
-        "no longer valid. Use formulation='nonlinear'."
+        "A body that leaves out geometric stiffening (a beam with the linear formulation) "
+        "reached the point where the stiffening it neglects is no longer small (see "
+        "`stiffening_limit`): its answer is no longer valid."
     )
     newton_failed = (
         "The Newton iteration of a generalized-alpha step did not converge: the step is "

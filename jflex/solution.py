@@ -69,6 +69,8 @@ class Solution(eqx.Module):
             detail = f" Beam {names[worst]!r}: {what.format(float(r[worst]))}."
             if code == RESULTS.deformation_limit._value:
                 detail += model.body(names[worst]).deformation_advice()
+            else:
+                detail += model.body(names[worst]).stiffening_advice()
         return f"simulation failed at t = {float(self.t_end):.4g} s: {msg}{detail}"
 
     def marker_position(self, marker: str, frame: str | None = None) -> Float[Array, "T 3"]:

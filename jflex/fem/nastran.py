@@ -122,13 +122,14 @@ def _read_text(path, lines):
         i += 1
 
         def values(k):
-            """The value lines from line k on: (reals, next line)."""
+            """The value lines from line k on (every line until the next integer record):
+            (reals, next line)."""
             reals = []
-            while k < len(lines) and "." in lines[k]:
+            while k < len(lines) and _is_value_line(lines[k]):
                 line = lines[k].rstrip()
                 try:
                     reals += [
-                        float(line[j : j + width].replace("D", "E").replace("d", "e"))
+                        _fortran_real(line[j : j + width])
                         for j in range(0, len(line), width)
                         if line[j : j + width].strip()
                     ]
@@ -146,14 +147,14 @@ def _read_text(path, lines):
             icol, irow, _nw = rec
             i += 1
             if icol > ncols:  # the closing record and its dummy value
-                i += 1 if i < len(lines) and "." in lines[i] else 0
+                i += 1 if i < len(lines) and _is_value_line(lines[i]) else 0
                 break
             if irow > 0:  # dense: the column's values from row irow on
                 reals, i = values(i)
                 _store(path, A, name, icol, irow, _numbers(reals, ntype))
                 continue
             # sparse: strings, each a header (IS, or L+1 and the row with BIGMAT) and values
-            while i < len(lines) and "." not in lines[i] and len(ints(i)) in (1, 2):
+            while i < len(lines) and not _is_value_line(lines[i]) and len(ints(i)) in (1, 2):
                 head_ints = ints(i)
                 if big:
                     if len(head_ints) != 2:
@@ -167,6 +168,25 @@ def _read_text(path, lines):
                 reals, i = values(i + 1)
                 _store(path, A, name, icol, row, _numbers(reals, ntype))
         yield name, A
+
+
+_INTEGERS = re.compile(r"\s*[+-]?\d+(\s+[+-]?\d+)*\s*")
+_MATRIX_HEADER = re.compile(r"(\s*[+-]?\d+){4}\s*\S")
+
+
+def _is_value_line(line: str) -> bool:
+    """Whether a text OP4 line holds values: not a record of integers (column, string
+    headers) and not the next matrix's header."""
+    return bool(line.strip()) and not (_INTEGERS.fullmatch(line) or _MATRIX_HEADER.match(line[:33]))
+
+
+def _fortran_real(text: str) -> float:
+    """A Fortran/Nastran real: '1.5E-3', '1.5D-3', '1.5-3', '1.0-100' (an exponent without
+    its letter), 'NaN'; raises ValueError."""
+    s = text.strip().upper().replace("D", "E")
+    if "E" not in s and "N" not in s:
+        s = _EXPONENT.sub(r"E\1", s)
+    return float(s)
 
 
 # --------------------------------------------------------------------------- binary OP4
@@ -232,15 +252,13 @@ def _read_binary(path, data, endian):
 # ------------------------------------------------------------------------------------ BDF
 
 _EXPONENT = re.compile(r"(?<=[0-9.])([+-])(?=\d+$)")
+_BEGIN_BULK = re.compile(r"\s*BEGIN\s+BULK", re.IGNORECASE)
 
 
 def _real(text: str, where: str) -> float:
     """A Nastran real: '1.5', '1.5E-3', '1.5D-3', '1.5-3' (exponent without E)."""
-    s = text.strip().upper().replace("D", "E")
-    if "E" not in s:
-        s = _EXPONENT.sub(r"E\1", s)
     try:
-        return float(s)
+        return _fortran_real(text)
     except ValueError:
         raise ValueError(f"{where}: {text.strip()!r} is not a real number") from None
 
@@ -263,10 +281,10 @@ def _bulk_cards(path: Path, seen: set[Path] | None = None):
     if path in seen:
         raise ValueError(f"{path}: included twice (an INCLUDE loop)")
     seen.add(path)
-    lines = path.read_text(errors="replace").splitlines()
-    if any(ln.upper().startswith("BEGIN BULK") for ln in lines):
-        start = next(k for k, ln in enumerate(lines) if ln.upper().startswith("BEGIN BULK"))
-        lines = [""] * (start + 1) + lines[start + 1 :]
+    lines = [ln.expandtabs(8) for ln in path.read_text(errors="replace").splitlines()]
+    begin = [k for k, ln in enumerate(lines) if _BEGIN_BULK.match(ln)]
+    if begin:
+        lines = [""] * (begin[0] + 1) + lines[begin[0] + 1 :]
     card: list[str] | None = None
     where = ""
     for lineno, raw in enumerate(lines, start=1):
@@ -283,11 +301,13 @@ def _bulk_cards(path: Path, seen: set[Path] | None = None):
             name = line.split(None, 1)[1].strip().strip("'\"")
             yield from _bulk_cards(path.parent / name, seen)
             continue
-        if "," in line:
+        if "," in line:  # free field: a line holds 8 data fields (4 for a large card)
             fields = [f.strip() for f in line.split(",")]
             cont = fields[0] == "" or fields[0][0] in "+*"
-            if cont:
-                fields = fields[1:]
+            large = (card[0] if cont and card else fields[0]).endswith("*")
+            n = 4 if large else 8
+            data = (fields[1 : 1 + n] + [""] * n)[:n]
+            fields = data if cont else [fields[0], *data]
         elif line[0] in "+* ":
             cont = True
             fields = _fixed_fields(line, card is not None and card[0].endswith("*"))[1:]
@@ -329,8 +349,13 @@ def read_bdf_grids(path: str | Path) -> dict[int, np.ndarray]:
             defaults = {"cp": _int(f[2], where), "cd": _int(f[6], where)}
     for fields, where in cards:
         kind = fields[0].upper().rstrip("*")
-        if kind in ("SPOINT", "EPOINT"):
-            raise ValueError(f"{where}: scalar points ({kind}) are not supported")
+        if kind == "SPOINT":
+            raise ValueError(f"{where}: scalar points (SPOINT) are not supported")
+        if kind == "SEQGP":
+            raise ValueError(
+                f"{where}: SEQGP resequences the g-set, whose order (grid IDs ascending) "
+                "the matrices are read in: remove it for the export"
+            )
         if kind != "GRID":
             continue
         f = fields + [""] * 9

@@ -154,18 +154,26 @@ class AbstractBody(eqx.Module):
 
     @abc.abstractmethod
     def stiffening_ratio(
-        self, q_f: Float[Array, " nf"], omega: Float[Array, "3"]
+        self, q_f: Float[Array, " nf"], omega: Float[Array, "3"], force: Float[Array, "3"]
     ) -> Float[Array, ""]:
         """Ratio [-] of the geometric-stiffening energy the body's model leaves out to its
-        elastic (bending) energy, at elastic coordinates q_f and the body frame's angular
-        velocity omega [rad/s] (body axes; zeros unless :attr:`stiffening_needs_spin`);
-        0 where the model includes the stiffening, and for a rigid body."""
+        elastic (bending) energy, at elastic coordinates q_f, the body frame's angular
+        velocity omega [rad/s] and the specific force on the body [m/s^2] (gravity less the
+        frame origin's acceleration), both in body axes and zeros unless
+        :attr:`stiffening_needs_spin` (:func:`jflex.mbs.monitors.stiffening_ratios`); 0
+        where the model includes the stiffening, and for a rigid body."""
 
     @property
+    @abc.abstractmethod
     def stiffening_needs_spin(self) -> bool:
-        """Whether :meth:`stiffening_ratio` reads omega (static): the monitors then compute
-        the body's angular velocity (False: a beam's ratio reads its axial strain)."""
-        return False
+        """Whether :meth:`stiffening_ratio` reads omega and the specific force (static):
+        the monitors then compute them (False for a beam: its ratio reads its axial
+        strain)."""
+
+    @abc.abstractmethod
+    def stiffening_advice(self) -> str:
+        """A sentence appended when a run stops at the stiffening limit because of this
+        body ("" for none)."""
 
     @abc.abstractmethod
     def deformation_advice(self) -> str:
@@ -330,8 +338,15 @@ class RigidBody(AbstractBody):
     def deformation_ratio(self, q_f):
         return jnp.zeros(())
 
-    def stiffening_ratio(self, q_f, omega):
+    def stiffening_ratio(self, q_f, omega, force):
         return jnp.zeros(())
+
+    @property
+    def stiffening_needs_spin(self):
+        return False
+
+    def stiffening_advice(self):
+        return ""
 
     def deformation_advice(self):
         return ""
@@ -525,7 +540,7 @@ class FlexibleBody(AbstractBody):
         ]
         return jnp.max(jnp.stack(ratios))
 
-    def stiffening_ratio(self, q_f, omega):
+    def stiffening_ratio(self, q_f, omega, force):
         """:meth:`jflex.fem.Beam.stiffening_ratio` for the linear formulation (the largest of
         the pieces' with several frames; 0 for the nonlinear formulation, which includes the
         stiffening)."""
@@ -538,6 +553,13 @@ class FlexibleBody(AbstractBody):
             p.stiffening_ratio(q) for p, q in zip(pieces, substructure.split_coords(pieces, q_f))
         ]
         return jnp.max(jnp.stack(ratios))
+
+    @property
+    def stiffening_needs_spin(self):
+        return False
+
+    def stiffening_advice(self):
+        return " Use formulation='nonlinear'."
 
     def deformation_advice(self):
         if self.beam.formulation == "linear":

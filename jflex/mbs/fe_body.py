@@ -55,6 +55,7 @@ class FEModalBody(AbstractModalBody):
     stiffness: Float[Array, "m m"]
     geometric_stiffness: Float[Array, "6 m m"] | None
     monitor_stiffness: Float[Array, "6 m m"] | None
+    monitor_axial: None
     damping_mass: Float[Array, ""]
     damping_stiffness: Float[Array, ""]
     node_modes: Float[Array, "n 3 m"]
@@ -139,6 +140,7 @@ class FEModalBody(AbstractModalBody):
         T, self.invariants, self.stiffness, G = out[:4]
         # with stiffening off, the geometric stiffness is the monitor's (what is left out)
         self.geometric_stiffness, self.monitor_stiffness = (G, None) if stiffening else (None, G)
+        self.monitor_axial = None  # the unit cases are centrifugal about the origin only
         points, pmodes, rotations, lowest = out[4:]
         try:
             low, high = (float(x) for x in lowest)
@@ -186,12 +188,16 @@ class FEModalBody(AbstractModalBody):
         d = jnp.einsum("nim,m->ni", self.node_modes, q_f)
         return jnp.max(jnp.linalg.norm(d, axis=1)) / self.length
 
-    def stiffening_ratio(self, q_f, omega):
+    def stiffening_ratio(self, q_f, omega, force):
         """With `stiffening` off, :meth:`spin_stiffening_ratio` of the model's geometric
-        stiffness (the stress stiffening it leaves out); 0 where it is included, and for a
-        model without geometric stiffness (there is nothing to measure what it leaves out
-        with)."""
-        return self.spin_stiffening_ratio(q_f, omega)
+        stiffness (the centrifugal stress stiffening about the frame's origin that it
+        leaves out; the model's unit cases hold no other load); 0 where it is included,
+        and for a model without geometric stiffness (there is nothing to measure what it
+        leaves out with)."""
+        return self.spin_stiffening_ratio(q_f, omega, force)
+
+    def stiffening_advice(self):
+        return " Build it with stiffening=True (the model's geometric stiffness)."
 
     def deformation_advice(self):
         return ""

@@ -61,6 +61,7 @@ class AbstractModalBody(AbstractBody):
     stiffness: eqx.AbstractVar[Float[Array, "m m"]]
     geometric_stiffness: eqx.AbstractVar[Float[Array, "6 m m"] | None]
     monitor_stiffness: eqx.AbstractVar[Float[Array, "6 m m"] | None]
+    monitor_axial: eqx.AbstractVar[Float[Array, "m m"] | None]
     damping_mass: eqx.AbstractVar[Float[Array, ""]]
     damping_stiffness: eqx.AbstractVar[Float[Array, ""]]
     coordinate_names: eqx.AbstractVar[tuple[str, ...]]
@@ -90,17 +91,21 @@ class AbstractModalBody(AbstractBody):
         return self.monitor_stiffness is not None
 
     def spin_stiffening_ratio(
-        self, q_f: Float[Array, " m"], omega: Float[Array, "3"]
+        self, q_f: Float[Array, " m"], omega: Float[Array, "3"], force: Float[Array, "3"]
     ) -> Float[Array, ""]:
-        """``|eta^T G(omega) eta| / (eta^T K_r eta)`` with ``G(omega) = sum_c w_c(omega)
-        G_c`` the `monitor_stiffness` (the unit centrifugal cases' geometric stiffness that
-        the body leaves out): the stiffening energy it leaves out at angular velocity omega
-        relative to its elastic energy; for a state in one mode, the relative rise of that
-        mode's squared frequency it misses (a Southwell coefficient times Omega^2 /
-        omega_k^2). 0 without a monitor stiffness, and at eta = 0."""
+        """``|eta^T G eta| / (eta^T K_r eta)``, the stiffening energy the body leaves out
+        relative to its elastic energy, with ``G = sum_c w_c(omega) G_c`` (the
+        `monitor_stiffness` of the unit centrifugal cases about the frame's origin) plus,
+        where the body has it (`monitor_axial`, a beam), ``force_x`` times the geometric
+        stiffness of a unit axial specific force (gravity, a hub radius). For a state in
+        one mode: the relative rise of that mode's squared frequency it misses (a
+        Southwell coefficient times Omega^2 / omega_k^2). 0 without a monitor stiffness,
+        and at eta = 0."""
         if self.monitor_stiffness is None:
             return jnp.zeros((), dtype=q_f.dtype)
         G = jnp.einsum("c,cab->ab", fe_model.centrifugal_weights(omega), self.monitor_stiffness)
+        if self.monitor_axial is not None:
+            G = G + force[0] * self.monitor_axial
         num, den = jnp.abs(q_f @ G @ q_f), q_f @ self.stiffness @ q_f
         return jnp.where(den > 0, num / jnp.where(den > 0, den, 1.0), 0.0)
 
@@ -199,6 +204,7 @@ class ModalBody(AbstractModalBody):
     stiffness: Float[Array, "m m"]
     geometric_stiffness: None
     monitor_stiffness: Float[Array, "6 m m"] | None
+    monitor_axial: Float[Array, "m m"] | None
     damping_mass: Float[Array, ""]
     damping_stiffness: Float[Array, ""]
     marker_fractions: dict[str, float] = eqx.field(static=True)
@@ -244,7 +250,8 @@ class ModalBody(AbstractModalBody):
                 f"{who} mode {max(sel)} asked for, but the beam's {beam.n_coords} coordinates "
                 f"have {available} {'fixed-interface ' if cb else ''}modes"
             )
-        beam, T, self.invariants, self.monitor_stiffness = _reduce(beam, sel, cb, available)
+        beam, T, self.invariants, monitor = _reduce(beam, sel, cb, available)
+        self.monitor_stiffness, self.monitor_axial = (None, None) if monitor is None else monitor
         self.name = name
         self.method = method
         self.beam = beam
@@ -303,7 +310,7 @@ class ModalBody(AbstractModalBody):
         tr = self.beam.nodal(self.coordinates_of(q_f))[:, :3]
         return jnp.max(jnp.linalg.norm(tr, axis=1)) / self.beam.length
 
-    def stiffening_ratio(self, q_f, omega):
+    def stiffening_ratio(self, q_f, omega, force):
         """For the linear formulation the larger of the beam's ratio at ``T eta``
         (:meth:`jflex.fem.Beam.stiffening_ratio`: the axial strain through the slopes) and
         :meth:`spin_stiffening_ratio` (the centrifugal foreshortening it leaves out: a few
@@ -313,8 +320,11 @@ class ModalBody(AbstractModalBody):
             return jnp.zeros(())
         return jnp.maximum(
             self.beam.stiffening_ratio(self.coordinates_of(q_f)),
-            self.spin_stiffening_ratio(q_f, omega),
+            self.spin_stiffening_ratio(q_f, omega, force),
         )
+
+    def stiffening_advice(self):
+        return " Use formulation='nonlinear'."
 
     def deformation_advice(self):
         if self.beam.formulation == "linear":
@@ -337,9 +347,9 @@ class ModalBody(AbstractModalBody):
 
 def _beam_invariants(beam: Beam, T: Float[Array, "nf m"]):
     """The invariants of the beam's quadrature mass points in the coordinates eta of T,
-    and for the linear formulation the reduced geometric stiffness (6, m, m) of the six
-    unit centrifugal cases that it leaves out (for its stiffening monitor; None for the
-    nonlinear formulation, whose invariants include it).
+    and for the linear formulation the reduced geometric stiffness that it leaves out, of
+    the six unit centrifugal cases and of a unit axial specific force (for its
+    stiffening monitor; None for the nonlinear formulation, whose invariants include it).
 
     The points' positions are exactly quadratic in q_f (the foreshortening), so their
     value X, modes Psi and quadratic term H follow from the positions at a few states by
@@ -348,10 +358,13 @@ def _beam_invariants(beam: Beam, T: Float[Array, "nf m"]):
     length (differences of O(L) positions: round-off ~1e-15 relative).
 
     The stiffening the linear formulation leaves out is that of the foreshortening under
-    the centrifugal force: the part of ``-1/2 sum_p m_p |omega x r_p|^2`` in ``H``, with
-    the Hessian ``-sum_p m_p f_x(X_p) H_p`` for the centrifugal acceleration
-    ``f = |omega|^2 X - (omega . X) omega = sum_c w_c(omega) f_c(X)``, whose x components
-    in the six unit cases (:mod:`jflex.fem.fe_model`) are ``(0, X_x, X_x, -X_y, -X_z, 0)``."""
+    the body forces: for a specific force field b(X) the potential ``-sum_p m_p b(X_p) .
+    r_p`` has the part ``-sum_p m_p b_x(X_p) 1/2 eta^T H_p eta`` in ``H``, whose Hessian
+    is the geometric stiffness. The centrifugal field ``b = |omega|^2 X - (omega . X)
+    omega = sum_c w_c(omega) f_c(X)`` has x components ``(0, X_x, X_x, -X_y, -X_z, 0)`` in
+    the six unit cases (:mod:`jflex.fem.fe_model`): G_c; a uniform axial force b_x = 1
+    gives ``-sum_p m_p H_p``. Returns (invariants, (G_c (6, m, m), axial (m, m)) or
+    None)."""
     m = T.shape[1]
     quadratic = beam.formulation == "nonlinear"
     # any scale gives the same polynomial (exactly quadratic): not differentiated
@@ -380,7 +393,8 @@ def _beam_invariants(beam: Beam, T: Float[Array, "nf m"]):
     zero = jnp.zeros_like(X[:, 0])
     fx = jnp.stack([zero, X[:, 0], X[:, 0], -X[:, 1], -X[:, 2], zero])  # (6, P)
     G = -jnp.einsum("cp,p,pab->cab", fx, mp, H)
-    return inv, 0.5 * (G + jnp.swapaxes(G, 1, 2))
+    axial = -jnp.einsum("p,pab->ab", mp, H)
+    return inv, (0.5 * (G + jnp.swapaxes(G, 1, 2)), 0.5 * (axial + axial.T))
 
 
 @eqx.filter_jit

@@ -10,7 +10,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._results import RESULTS
-from .assemble import body_velocities
+from .assemble import body_poses, body_velocities
 from .model import Model
 
 
@@ -31,8 +31,10 @@ def stiffening_ratios(
     """:meth:`~jflex.mbs.AbstractBody.stiffening_ratio` of each flexible body at the state
     (q, qd) at time t (for a beam with the linear formulation
     :meth:`jflex.fem.Beam.stiffening_ratio`; 0 for nonlinear beams). The bodies' angular
-    velocities are computed only where a body reads them
-    (:attr:`~jflex.mbs.AbstractBody.stiffening_needs_spin`)."""
+    velocities and specific forces are computed only where a body reads them
+    (:attr:`~jflex.mbs.AbstractBody.stiffening_needs_spin`): the specific force, body axes
+    [m/s^2], is gravity less the frame origin's acceleration, taken quasi-steady as
+    ``omega x v_0`` (the centripetal part: a hub radius)."""
     flexible = [
         (i, b, q[a:e])
         for i, (b, (a, e)) in enumerate(zip(model.bodies, model.topology.elastic_slices))
@@ -41,13 +43,15 @@ def stiffening_ratios(
     if not flexible:
         return jnp.zeros(0)
     zero = jnp.zeros(3, dtype=q.dtype)
-    velocities = None
+    motion = {}
     if any(b.stiffening_needs_spin for _, b, _ in flexible):
-        velocities = body_velocities(model, q, qd, t)
-    out = [
-        b.stiffening_ratio(qf, velocities[i][3:6] if b.stiffening_needs_spin else zero)
-        for i, b, qf in flexible
-    ]
+        poses, velocities = body_poses(model, q, t), body_velocities(model, q, qd, t)
+        for i, b, _ in flexible:
+            if b.stiffening_needs_spin:
+                A, v = poses[i][1], velocities[i]
+                omega = v[3:6]
+                motion[i] = (omega, A.T @ model.gravity - jnp.cross(omega, A.T @ v[:3]))
+    out = [b.stiffening_ratio(qf, *motion.get(i, (zero, zero))) for i, b, qf in flexible]
     return jnp.stack(out)
 
 

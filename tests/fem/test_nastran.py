@@ -171,6 +171,45 @@ def test_the_bdfs_grid_points(solid):
     np.testing.assert_allclose(np.stack(list(grids.values())), nodes, rtol=0, atol=1e-10)
 
 
+def test_bdf_card_formats(tmp_path):
+    """Tabs (expanded to 8 columns), free-field large cards with continuation markers, a
+    free-field line's fields ending at its eighth (a continuation starts the card's next
+    line), Nastran reals without E or with D, and case control before an indented BEGIN
+    BULK."""
+    (tmp_path / "m.bdf").write_text(
+        "SOL 103\nCEND\n  BEGIN  BULK\n"
+        "GRID\t1\t\t1.0\t2.0\t3.0\n"
+        "GRID*,2,,1.5D-1,-2.+1,+G2\n+G2,4.25\n"
+        "GRID,3,,7.,,,,,,+C3\n+C3,9.,9.\n"
+        "grid,4,0,1.-3,,.5\n"
+    )
+    g = read_bdf_grids(tmp_path / "m.bdf")
+    np.testing.assert_array_equal(
+        np.stack(list(g.values())),
+        [[1.0, 2.0, 3.0], [0.15, -20.0, 4.25], [7.0, 0.0, 0.0], [1e-3, 0.0, 0.5]],
+    )
+    (tmp_path / "seq.bdf").write_text("GRID,1,,0.,0.,0.\nSEQGP,1,2\n")
+    with pytest.raises(ValueError, match="SEQGP resequences the g-set"):
+        read_bdf_grids(tmp_path / "seq.bdf")
+
+
+def test_op4_text_values_without_a_decimal_point(tmp_path):
+    """Value lines are told from integer records by their form, not by a '.': NaN and
+    Fortran's three-digit exponent without its letter read as they are."""
+    text = (
+        "       2       2       2       2A       1P,3E23.16\n"
+        "       1       1       2\n"
+        "                    NaN 1.0000000000000000-100\n"
+        "       2       2       1\n"
+        " 2.5000000000000000E+00\n"
+        "       3       1       1\n"
+        " 1.0000000000000000E+00\n"
+    )
+    (tmp_path / "a.op4").write_text(text)
+    A = read_op4(tmp_path / "a.op4")["A"]
+    assert np.isnan(A[0, 0]) and A[1, 0] == 1e-100 and A[1, 1] == 2.5 and A[0, 1] == 0.0
+
+
 @pytest.mark.parametrize("op4", ["small.op4", "big.op4"])
 def test_a_solid_read_from_nastran_is_the_fe_model(solid, op4):
     """The Nastran route gives the FE model of the matrices it was written from (the

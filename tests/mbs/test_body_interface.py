@@ -106,7 +106,14 @@ class SpringMass(mbs.AbstractBody):
     def deformation_ratio(self, q_f):
         return jnp.abs(q_f[0]) / self.length
 
-    def stiffening_ratio(self, q_f, omega):
+    @property
+    def stiffening_needs_spin(self):
+        return False
+
+    def stiffening_advice(self):
+        return ""
+
+    def stiffening_ratio(self, q_f, omega, force):
         return jnp.zeros(())
 
     def deformation_advice(self):
@@ -283,6 +290,8 @@ def test_abstract_body_lists_the_interface():
         "elastic_coordinate_names",
         "deformation_ratio",
         "stiffening_ratio",
+        "stiffening_needs_spin",
+        "stiffening_advice",
         "deformation_advice",
         "point_fraction",
         "elastic_displacement",

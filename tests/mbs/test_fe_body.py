@@ -149,12 +149,14 @@ def test_the_spinning_link_stiffens_as_the_beam_does(link):
     k = int(np.flatnonzero(z[2] > z[0] + z[1])[0])
     e = jnp.zeros(flat.n_coords).at[k].set(1.0)
     spin = [jnp.asarray([0.0, 0.0, w]) for w in speeds[1:]]
-    left_out = np.array([float(flat.stiffening_ratio(e, w)) for w in spin])
+    no_force = jnp.zeros(3)
+    left_out = np.array([float(flat.stiffening_ratio(e, w, no_force)) for w in spin])
     rise = fe[1:] ** 2 / fe[0] ** 2 - 1.0
     assert left_out[0] == pytest.approx(rise[0], rel=0.005)
     assert left_out[1] == pytest.approx(rise[1], rel=0.01)
     assert flat.stiffening_needs_spin and not body.stiffening_needs_spin
-    assert float(body.stiffening_ratio(e, spin[1])) == 0.0  # included: nothing left out
+    assert float(body.stiffening_ratio(e, spin[1], no_force)) == 0.0  # included
+    assert "stiffening=True" in flat.stiffening_advice()  # what a stop there says
     bare = FEModel(model.nodes, model.mass, model.stiffness, model.node_sets, "clamped")
     assert not mbs.FEModalBody("link", bare, 6).stiffening_needs_spin
 

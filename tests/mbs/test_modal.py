@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.integrate
 import scipy.linalg
 from helpers import arrays, fat_beam, rel_err
 
@@ -19,6 +20,7 @@ import jflex
 from jflex import geometry, mbs, studies
 from jflex._math import rotvec
 from jflex.examples import spin_up_beam
+from jflex.mbs.monitors import stiffening_ratios
 from jflex.solvers import GeneralizedAlpha
 
 
@@ -71,7 +73,10 @@ def _both(nodal, modal, eta, eta_dot):
         "strain energy": (nodal.strain_energy(q), modal.strain_energy(eta)),
         "tip": (nodal.elastic_displacement(q, 1.0), modal.elastic_displacement(eta, 1.0)),
         "deformation ratio": (nodal.deformation_ratio(q), modal.deformation_ratio(eta)),
-        "stiffening ratio": (nodal.stiffening_ratio(q, w0), modal.stiffening_ratio(eta, w0)),
+        "stiffening ratio": (
+            nodal.stiffening_ratio(q, w0, w0),
+            modal.stiffening_ratio(eta, w0, w0),
+        ),
     }
     return pairs
 
@@ -126,26 +131,55 @@ def test_a_few_modes_keep_the_lowest_frequencies():
 
 def test_the_linear_reduced_body_monitors_the_stiffening_it_leaves_out():
     """A few bending modes carry no axial strain, so the beam's own monitor (the axial
-    force through the slopes) cannot see the centrifugal stiffening that the linear
-    formulation leaves out; the reduced body measures it from its angular velocity. In one
+    force through the slopes) cannot see the stiffening that the linear formulation leaves
+    out; the reduced body measures it from its angular velocity and specific force. In one
     bending mode k the ratio is the relative rise of that mode's squared frequency it
-    misses, S_k Omega^2 / w_k^2, with the Southwell coefficients of the uniform cantilever
-    spun about its root, S_1 = 1.1933 and S_2 = 6.479 (Wright et al. 1982; both bending
-    planes alike). The linear spin-up on 4 modes then stops as the nodal linear beam does
-    (paper 4.1, after about 4 s), where it ran on blind before."""
+    misses: S_k Omega^2 / w_k^2 for a spin about an axis across the beam, with the
+    Southwell coefficients of the uniform cantilever spun about its root, S_1 = 1.1933 and
+    S_2 = 6.479 (Wright et al. 1982; both bending planes alike), none for a spin about the
+    beam's axis, and (S_1 + S_R R / L) Omega^2 / w_1^2 at a hub radius R, which the
+    monitors take from the frame's centripetal acceleration. S_1 and S_R are the first-
+    order (Rayleigh) terms of the exact first mode phi: int 1/2 (1 - s^2) phi'^2 ds and
+    int (1 - s) phi'^2 ds over int phi^2 ds, 1.1933 and 1.5709 (quadrature below). The linear spin-up on 4 modes then stops as the nodal linear
+    beam does (paper 4.1, after about 4 s), where it ran on blind before."""
     model = spin_up_beam(formulation="linear", n_elements=10, modes=4)
     body = model.body("beam")
     assert body.stiffening_needs_spin
     w2 = np.diag(np.asarray(body.stiffness))  # mass-normalised modes: K_r = diag(w^2)
-    omega = jnp.asarray([0.0, 0.0, 2.0])
-    ratio = eqx.filter_jit(lambda b, e: b.spin_stiffening_ratio(e, omega))
-    S = np.array([float(ratio(body, jnp.eye(4)[k])) * w2[k] / 4.0 for k in range(4)])
-    np.testing.assert_allclose(S, [1.1933, 1.1933, 6.479, 6.479], rtol=2e-3)
-    assert float(ratio(body, jnp.zeros(4))) == 0.0
+    no_force = jnp.zeros(3)
+    ratio = eqx.filter_jit(lambda b, e, w, f: b.spin_stiffening_ratio(e, w, f))
+    eye = jnp.eye(4)
+
+    def coefficients(omega, force=no_force):
+        return np.array([float(ratio(body, eye[k], omega, force)) * w2[k] for k in range(4)])
+
+    S = np.array([1.1933, 1.1933, 6.479, 6.479])
+    np.testing.assert_allclose(coefficients(jnp.asarray([0.0, 0.0, 2.0])) / 4.0, S, rtol=2e-3)
+    np.testing.assert_allclose(coefficients(jnp.asarray([0.0, 2.0, 0.0])) / 4.0, S, rtol=2e-3)
+    assert np.all(coefficients(jnp.asarray([3.0, 0.0, 0.0])) < 1e-12)
+    assert np.all(np.linalg.eigvalsh(np.asarray(body.monitor_stiffness[2])) > -1e-9 * w2.max())
+    assert float(ratio(body, jnp.zeros(4), jnp.asarray([0.0, 0.0, 2.0]), no_force)) == 0.0
+    # at a hub radius R = L: the monitors' specific force at a state of the driven hub
+    # (past the spin-up, at omega_s) is the centripetal Omega^2 R along the beam
+    b = 1.8751040687119611  # the first cantilever mode, closed form
+    c = (np.cosh(b) + np.cos(b)) / (np.sinh(b) + np.sin(b))
+    phi = lambda s: np.cosh(b * s) - np.cos(b * s) - c * (np.sinh(b * s) - np.sin(b * s))
+    dphi = lambda s: b * (np.sinh(b * s) + np.sin(b * s) - c * (np.cosh(b * s) - np.cos(b * s)))
+    norm = scipy.integrate.quad(lambda s: phi(s) ** 2, 0, 1)[0]
+    S_1 = scipy.integrate.quad(lambda s: 0.5 * (1 - s**2) * dphi(s) ** 2, 0, 1)[0] / norm
+    S_R = scipy.integrate.quad(lambda s: (1 - s) * dphi(s) ** 2, 0, 1)[0] / norm
+    assert S_1 == pytest.approx(1.1933, abs=1e-4)
+    L, R, omega_s = 10.0, 10.0, 6.0
+    hub = spin_up_beam(formulation="linear", n_elements=10, modes=4, hub_radius=R)
+    q = jnp.zeros(hub.n_coords).at[-4].set(0.01)  # the beam's first mode
+    r = float(eqx.filter_jit(stiffening_ratios)(hub, q, jnp.zeros(hub.n_coords), 20.0)[0])
+    assert r * w2[0] / omega_s**2 == pytest.approx(S_1 + S_R * R / L, rel=2e-3)
     nonlinear = spin_up_beam(n_elements=10, modes=4).body("beam")
     assert not nonlinear.stiffening_needs_spin
     sol = jflex.simulate(model, 6.0, ts=np.linspace(0.0, 6.0, 13), throw=False)
     assert not sol.ok and "stiffening" in sol.message
+    assert "Beam 'beam': stiffening ratio" in sol.failure_message()
+    assert sol.failure_message().endswith("Use formulation='nonlinear'.")
     assert 3.5 < float(sol.t_end) < 5.0
     qf = model.elastic_coords(sol.q_end, "beam")
     assert float(body.beam.stiffening_ratio(body.coordinates_of(qf))) < 1e-6  # blind
