@@ -3,54 +3,43 @@
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
+
+# Levi-Civita symbol: cross(a, b)_i = EPS[i, j, k] a_j b_k
+_EPS = np.zeros((3, 3, 3))
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _EPS[_i, _j, _k], _EPS[_i, _k, _j] = 1.0, -1.0
 
 
 def skew(v: Float[Array, "3"]) -> Float[Array, "3 3"]:
     """Skew-symmetric matrix with ``skew(a) @ b == cross(a, b)``."""
-    x, y, z = v[0], v[1], v[2]
-    zero = jnp.zeros_like(x)
-    return jnp.stack(
-        [
-            jnp.stack([zero, -z, y]),
-            jnp.stack([z, zero, -x]),
-            jnp.stack([-y, x, zero]),
-        ]
-    )
+    return jnp.einsum("ijk,j->ik", _EPS, v)
 
 
 def vee(m: Float[Array, "3 3"]) -> Float[Array, "3"]:
     """Inverse of :func:`skew` (takes the skew part of ``m``)."""
-    return 0.5 * jnp.stack([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+    return 0.5 * jnp.einsum("ijk,ik->j", _EPS, m)
 
 
-def rot_x(a):
-    c, s = jnp.cos(a), jnp.sin(a)
-    one, zero = jnp.ones_like(a), jnp.zeros_like(a)
-    return jnp.stack(
-        [jnp.stack([one, zero, zero]), jnp.stack([zero, c, -s]), jnp.stack([zero, s, c])]
-    )
+def _elementary_rotations():
+    """(P, C, S) (3, 3, 3): the rotation about axis i by a is P[i] + cos(a) C[i] + sin(a) S[i]."""
+    P, C = np.zeros((3, 3, 3)), np.zeros((3, 3, 3))
+    for i in range(3):
+        P[i, i, i] = 1.0
+        C[i] = np.eye(3) - P[i]
+    S = np.einsum("ajb,ij->iab", _EPS, np.eye(3))  # S[i] = skew(e_i)
+    return P, C, S
 
 
-def rot_y(a):
-    c, s = jnp.cos(a), jnp.sin(a)
-    one, zero = jnp.ones_like(a), jnp.zeros_like(a)
-    return jnp.stack(
-        [jnp.stack([c, zero, s]), jnp.stack([zero, one, zero]), jnp.stack([-s, zero, c])]
-    )
-
-
-def rot_z(a):
-    c, s = jnp.cos(a), jnp.sin(a)
-    one, zero = jnp.ones_like(a), jnp.zeros_like(a)
-    return jnp.stack(
-        [jnp.stack([c, -s, zero]), jnp.stack([s, c, zero]), jnp.stack([zero, zero, one])]
-    )
+_ROT_P, _ROT_C, _ROT_S = _elementary_rotations()
 
 
 def rot_123(theta: Float[Array, "3"]) -> Float[Array, "3 3"]:
-    """Rotation matrix of the 1-2-3 (x, then y, then z; body-fixed) Euler sequence."""
-    return rot_x(theta[0]) @ rot_y(theta[1]) @ rot_z(theta[2])
+    """Rotation matrix of the 1-2-3 (x, then y, then z; body-fixed) Euler sequence,
+    ``R_x(theta_0) R_y(theta_1) R_z(theta_2)``."""
+    R = _ROT_P + jnp.cos(theta)[:, None, None] * _ROT_C + jnp.sin(theta)[:, None, None] * _ROT_S
+    return R[0] @ R[1] @ R[2]
 
 
 def axis_angle(axis: Float[Array, "3"], angle) -> Float[Array, "3 3"]:
