@@ -3,6 +3,7 @@
 
 from . import ffr as ffr
 from . import kinematics as kinematics
+from . import operators as operators
 from .beam import Beam as Beam
 from .fe_model import FEModel as FEModel
 from .ffr import BodyInertia as BodyInertia

@@ -26,13 +26,26 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .._checks import check_value
 from .._math import rot_123
-from . import ffr, kinematics, structured
+from . import ffr, kinematics, operators, structured
+from .operators import PointOperators, point_operators
 from .quadrature import gauss_legendre
 from .reference import kept_dofs
 from .section import BeamSection, check_positive
 from .shape import N_ELEM_DOF, N_NODE_DOF, centerline_derivatives
 
 FORMULATIONS = ("linear", "nonlinear")
+
+
+def _gather_padded(v: Array, index: np.ndarray, pad: bool = True) -> Array:
+    """``concatenate([v, [0]])[index]`` for a fixed index array (pad=False: ``v[index]``),
+    as one gather: the indices are known in range, so none of NumPy indexing's checks."""
+    if pad:
+        v = jnp.concatenate([v, jnp.zeros(1, dtype=v.dtype)])
+    dims = jax.lax.GatherDimensionNumbers(
+        offset_dims=(), collapsed_slice_dims=(0,), start_index_map=(0,)
+    )
+    idx = np.asarray(index, dtype=np.int32)[..., None]
+    return jax.lax.gather(v, idx, dims, (1,), mode="promise_in_bounds")
 
 
 class Beam(eqx.Module):
@@ -69,6 +82,8 @@ class Beam(eqx.Module):
     # K_f and the element matrices computed once (see `with_stiffness`); None: where used
     stiffness_matrix: Float[Array, "nf nf"] | None
     element_stiffness_matrices: Float[Array, "ne 12 12"] | None
+    # the mass points' quadratics built once (see `with_constants`); None: where used
+    kept_operators: PointOperators | None
 
     def __init__(
         self,
@@ -136,6 +151,7 @@ class Beam(eqx.Module):
         self.quadrature_order = int(quadrature_order)
         self.stiffness_matrix = None
         self.element_stiffness_matrices = None
+        self.kept_operators = None
 
     # ------------------------------------------------------------------ layout (static)
     @property
@@ -168,8 +184,8 @@ class Beam(eqx.Module):
         sub-beams of a body carried by k floating frames (:class:`jflex.mbs.FlexibleBody`).
 
         A piece keeps this beam's sections, formulation, quadrature and damping; its length
-        is its share of `length` (traced where `length` is). Stiffness matrices kept by
-        :meth:`with_stiffness` are not carried over (a piece builds its own)."""
+        is its share of `length` (traced where `length` is). Matrices kept by
+        :meth:`with_constants` are not carried over (a piece builds its own)."""
         n = self.n_elements
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= k <= n:
             raise ValueError(
@@ -199,6 +215,7 @@ class Beam(eqx.Module):
                 ("element_fractions", tuple(float(x) for x in local)),
                 ("stiffness_matrix", None),
                 ("element_stiffness_matrices", None),
+                ("kept_operators", None),
             ):
                 object.__setattr__(piece, name, value)
             pieces.append(piece)
@@ -214,25 +231,49 @@ class Beam(eqx.Module):
 
     def element_sections(self) -> BeamSection:
         """The section of every element, stacked: each field has shape (ne,)."""
+        ne, idx = self.n_elements, np.asarray(self.section_of_element)
+        if len(self.sections) == 1:
+            return jax.tree.map(lambda a: jnp.broadcast_to(a, (ne,)), self.sections[0])
         stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *self.sections)
-        idx = np.asarray(self.section_of_element)
-        return jax.tree.map(lambda a: a[idx], stacked)
+        if np.array_equal(idx, np.arange(ne)):
+            return stacked
+        return jax.tree.map(lambda a: _gather_padded(a, idx, pad=False), stacked)
+
+    @property
+    def coordinate_map(self) -> np.ndarray:
+        """(n_nodes * 6,) position of each nodal coordinate in q_f; nf for a fixed one (the
+        slot of the zero appended by :meth:`nodal`)."""
+        pos = np.full(N_NODE_DOF * self.n_nodes, self.n_coords)
+        pos[self.kept] = np.arange(self.n_coords)
+        return pos
+
+    @property
+    def element_map(self) -> np.ndarray:
+        """(ne, 12) position of each element's coordinates in q_f (nf: fixed)."""
+        idx = N_NODE_DOF * np.arange(self.n_elements)[:, None] + np.arange(N_ELEM_DOF)
+        return self.coordinate_map[idx]
 
     def nodal(self, q_f: Float[Array, " nf"]) -> Float[Array, "nn 6"]:
         """All nodal coordinates ``q_n = B2 q_f`` as (n_nodes, 6)."""
-        full = jnp.zeros(N_NODE_DOF * self.n_nodes, dtype=q_f.dtype).at[self.kept].set(q_f)
-        return full.reshape(self.n_nodes, N_NODE_DOF)
+        return _gather_padded(q_f, self.coordinate_map).reshape(self.n_nodes, N_NODE_DOF)
 
     def element_dofs(self, q_f: Float[Array, " nf"]) -> Float[Array, "ne 12"]:
-        qn = self.nodal(q_f)
-        return jnp.concatenate([qn[:-1], qn[1:]], axis=1)
+        """The 12 nodal coordinates of every element (ne, 12)."""
+        return _gather_padded(q_f, self.element_map)
+
+    def operators(self) -> PointOperators:
+        """The mass points' positions as quadratics in the element coordinates
+        (:mod:`jflex.fem.operators`): kept by :meth:`with_constants`, else built here."""
+        if self.kept_operators is not None:
+            return self.kept_operators
+        return point_operators(self)
 
     # ------------------------------------------------------------------ foreshortening
     def shortening_before(self, q_f: Float[Array, " nf"]) -> Float[Array, " ne"]:
         """Foreshortening accumulated by the elements before each element (paper Fig. 2)."""
         d = self.element_dofs(q_f)
-        l = self.element_lengths()
-        per_elem = jax.vmap(lambda de, le: kinematics.partial_shortening(de, le, 1.0))(d, l)
+        G = self.operators().element_shortening
+        per_elem = -0.5 * jnp.einsum("ea,eab,eb->e", d, G, d)
         return jnp.cumsum(per_elem) - per_elem
 
     # ------------------------------------------------------------------ kinematics
@@ -285,12 +326,17 @@ class Beam(eqx.Module):
         return jax.vmap(per_element)(l, secs).reshape(-1)
 
     def displacement_at(self, q_f: Float[Array, " nf"], x_fraction: float) -> Float[Array, "3"]:
-        """Body-frame position u_G of the centre-line point at x = fraction * L."""
+        """Body-frame position u_G of the centre-line point at x = fraction * L: paper 2.8 at
+        y = z = 0, ``(x + u0 + u_s, v0, w0)``."""
         e, xi = self.locate(x_fraction)
         d = self.element_dofs(q_f)[e]
         l, x0 = self.element_lengths()[e], self.element_starts()[e]
-        us0 = self.shortening_before(q_f)[e] if self.formulation == "nonlinear" else 0.0
-        return self._point_position(d, l, x0, us0, xi, 0.0, 0.0)
+        S0, _, _ = centerline_derivatives(xi, l)  # from constants: xi is a fixed number
+        u = S0[:3] @ d
+        x = x0 + xi * l
+        if self.formulation == "nonlinear":
+            x = x + self.shortening_before(q_f)[e] + kinematics.partial_shortening(d, l, xi)
+        return u.at[0].add(x)
 
     def centerline_fractions(self, per_element: int = 8) -> np.ndarray:
         """Sample positions x / L: `per_element` equal steps in every element, plus the tip
@@ -423,12 +469,11 @@ class Beam(eqx.Module):
         return jnp.where(bend > 0, jnp.abs(geo) / jnp.where(bend > 0, bend, 1.0), 0.0)
 
     def element_stiffness(self) -> Float[Array, "ne 12 12"]:
-        """Element stiffness matrices, the Hessians of the element strain energies."""
+        """Element stiffness matrices (ne, 12, 12), the Hessians of the element strain
+        energies (:func:`jflex.fem.operators.element_stiffness`)."""
         if self.element_stiffness_matrices is not None:
             return self.element_stiffness_matrices
-        z = jnp.zeros(N_ELEM_DOF)
-        hess = jax.hessian(self._element_strain_energy)
-        return jax.vmap(lambda l, s: hess(z, l, s))(self.element_lengths(), self.element_sections())
+        return operators.element_stiffness(self)
 
     def stiffness(self) -> Float[Array, "nf nf"]:
         """Constant elastic stiffness K_f (nf, nf) of the elastic coordinates."""
@@ -455,6 +500,16 @@ class Beam(eqx.Module):
         out = copy.copy(self)
         object.__setattr__(out, "formulation", formulation)  # a static field
         return out
+
+    def with_constants(self) -> "Beam":
+        """This beam with K_f, its element matrices and the mass points' quadratics
+        (:meth:`operators`) built once and kept: what the integrators call before their
+        time loop, so the residual at every step holds none of the shape functions'
+        quadrature (see :meth:`with_stiffness`)."""
+        kept = self.with_stiffness()
+        return eqx.tree_at(
+            lambda b: b.kept_operators, kept, point_operators(self), is_leaf=lambda x: x is None
+        )
 
     def with_stiffness(self) -> "Beam":
         """This beam with K_f and its element matrices assembled once and kept

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .quadrature import gauss_legendre
@@ -36,7 +37,11 @@ def partial_shortening(
         dv, dw = S1[1] @ d, S1[2] @ d
         return dv**2 + dw**2
 
-    vals = jax.vmap(integrand)(xi * _INNER_XI)
+    if isinstance(xi, float | int | np.floating):  # a fixed point: rows from constants
+        _, S1, _ = centerline_derivatives(xi * _INNER_XI, l)
+        vals = (S1[:, 1] @ d) ** 2 + (S1[:, 2] @ d) ** 2
+    else:
+        vals = jax.vmap(integrand)(xi * _INNER_XI)
     return -0.5 * l * xi * jnp.dot(_INNER_W, vals)
 
 

@@ -60,9 +60,33 @@ def centerline_rows(xi, length) -> Float[Array, "4 12"]:
 
 
 def centerline_derivatives(xi, length) -> tuple[Array, Array, Array]:
-    """``(S, S', S'')``: :func:`centerline_rows` and its first two x-derivatives."""
+    """``(S, S', S'')``: :func:`centerline_rows` and its first two x-derivatives (from
+    NumPy constants where `xi` is a fixed number rather than a JAX array)."""
+    if isinstance(xi, float | int | np.floating | np.ndarray):
+        (a0, b0), (a1, b1), (a2, b2) = (static_rows(np.reshape(xi, -1), k) for k in (0, 1, 2))
+        shape = np.shape(xi) + (4, 12)
+        rows = lambda a, b, k: jnp.reshape(
+            (a + length * b) / length**k if k else a + length * b, shape
+        )
+        return rows(a0, b0, 0), rows(a1, b1, 1), rows(a2, b2, 2)
     one, zero = jnp.ones_like(xi), jnp.zeros_like(xi)
     p0 = jnp.stack([one, xi, xi**2, xi**3])
     p1 = jnp.stack([zero, one, 2.0 * xi, 3.0 * xi**2]) / length
     p2 = jnp.stack([zero, zero, 2.0 * one, 6.0 * xi]) / length**2
     return _rows(p0, length), _rows(p1, length), _rows(p2, length)
+
+
+def static_rows(xi, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """NumPy parts (a, b) of the `order`-th x-derivative (0, 1 or 2) of
+    :func:`centerline_rows` at fixed local coordinates `xi` (n,):
+    ``d^k rows / dx^k = (a + l b) / l^k``, shapes (n, 4, 12). For element matrices built
+    from constants and powers of the length l alone."""
+    xi = np.asarray(xi, dtype=float)
+    one, zero = np.ones_like(xi), np.zeros_like(xi)
+    p = {
+        0: [one, xi, xi**2, xi**3],
+        1: [zero, one, 2.0 * xi, 3.0 * xi**2],
+        2: [zero, zero, 2.0 * one, 6.0 * xi],
+    }[order]
+    p = np.stack(p, axis=-1)  # (n, 4 powers)
+    return np.einsum("nk,kra->nra", p, _C), np.einsum("nk,kra->nra", p, _D)

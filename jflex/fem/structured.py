@@ -21,15 +21,12 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import kinematics
 from .ffr import BodyInertia
-from .quadrature import gauss_legendre
-from .shape import N_ELEM_DOF, N_NODE_DOF
+from .shape import N_ELEM_DOF
 
 if TYPE_CHECKING:
     from .beam import Beam
@@ -37,91 +34,65 @@ if TYPE_CHECKING:
 _EX = np.array([1.0, 0.0, 0.0])
 
 
-def _element_index(beam: Beam) -> np.ndarray:
-    """(ne, 12) positions of each element's coordinates in the full nodal vector."""
-    return N_NODE_DOF * np.arange(beam.n_elements)[:, None] + np.arange(N_ELEM_DOF)[None, :]
-
-
 def scatter(beam: Beam, v):
     """Sum element vectors (..., ne, 12) into the elastic coordinates: (..., nf)."""
-    idx = _element_index(beam)
-    lead = v.shape[:-2]
-    full = jnp.zeros(lead + (N_NODE_DOF * beam.n_nodes,), dtype=v.dtype)
-    full = full.at[..., idx].add(v)
-    return full[..., beam.kept]
+    nf = beam.n_coords
+    full = jnp.zeros(v.shape[:-2] + (nf + 1,), dtype=v.dtype)
+    return full.at[..., beam.element_map].add(v)[..., :nf]  # slot nf: the fixed coordinates
 
 
 def _rows(beam: Beam, v):
     """Element vectors (ne, 12) as rows of an (ne, nf) matrix (row e = E_e^T v_e)."""
-    idx = _element_index(beam)
-    ne = beam.n_elements
-    full = jnp.zeros((ne, N_NODE_DOF * beam.n_nodes), dtype=v.dtype)
-    full = full.at[np.arange(ne)[:, None], idx].set(v)
-    return full[:, beam.kept]
+    ne, nf = beam.n_elements, beam.n_coords
+    full = jnp.zeros((ne, nf + 1), dtype=v.dtype)
+    return full.at[np.arange(ne)[:, None], beam.element_map].add(v)[:, :nf]
 
 
 def _scatter_blocks(beam: Beam, D):
     """Sum element matrices (ne, 12, 12) into an (nf, nf) matrix."""
-    idx = _element_index(beam)
-    n = N_NODE_DOF * beam.n_nodes
-    full = jnp.zeros((n, n), dtype=D.dtype).at[idx[:, :, None], idx[:, None, :]].add(D)
-    k = beam.kept
-    return full[np.ix_(k, k)]
+    idx, nf = beam.element_map, beam.n_coords
+    full = jnp.zeros((nf + 1, nf + 1), dtype=D.dtype)
+    return full.at[idx[:, :, None], idx[:, None, :]].add(D)[:nf, :nf]
 
 
 def _point_data(beam: Beam, q_f, q_f_dot):
     """Per element and mass point: u, Nloc, the local parts of udot and uddot0, weights.
 
-    Shapes (ne, Pe, ...), Pe = Gauss points x section points; plus per element the
-    accumulated foreshortening terms (us0, its rate and its second-order rate) and sigma.
+    Shapes (ne, Pe, ...), Pe = Gauss points x section points; plus per element sigma. From
+    the precomputed quadratics of :mod:`jflex.fem.operators`: ``u = X + L d + e_x us``,
+    ``Nloc = L - e_x (G_g d)^T``, with the foreshortening ``us``, its rate and its
+    second-order rate ``-dd^T G dd`` accumulated before the element and inside it.
     """
-    xg, _ = gauss_legendre(beam.quadrature_order)
-    xg = jnp.asarray(xg)
+    ops = beam.operators()
     d = beam.element_dofs(q_f)
     dd = beam.element_dofs(q_f_dot)
-    l, x0 = beam.element_lengths(), beam.element_starts()
-    secs = beam.element_sections()
-    ne = beam.n_elements
-    nonlinear = beam.formulation == "nonlinear"
-    rotary = beam.rotary_inertia
-
-    if nonlinear:
-        sh = lambda de, le: kinematics.partial_shortening(de, le, 1.0)
-        sigma = jax.vmap(jax.grad(sh))(d, l)  # (ne, 12)
-        sh2 = jax.vmap(
-            lambda de, dde, le: jax.jvp(
-                lambda x: jax.jvp(lambda y: sh(y, le), (x,), (dde,))[1], (de,), (dde,)
-            )[1]
-        )(d, dd, l)
-        per_elem = jax.vmap(sh)(d, l)
+    ne, n_points = ops.masses.shape
+    u = ops.positions + jnp.einsum("epia,ea->epi", ops.linear, d)
+    ud = jnp.einsum("epia,ea->epi", ops.linear, dd)
+    Nloc = ops.linear
+    udd = jnp.zeros_like(u)
+    if beam.formulation == "nonlinear":
+        ng = ops.shortening.shape[1]
+        per_gauss = lambda a: jnp.repeat(a, n_points // ng, axis=1)  # (ne, ng) -> (ne, Pe)
+        Ge_d = jnp.einsum("eab,eb->ea", ops.element_shortening, d)
+        Ge_dd = jnp.einsum("eab,eb->ea", ops.element_shortening, dd)
+        sigma = -Ge_d  # d(shortening of the element) / d d_e
         excl = lambda a: jnp.cumsum(a, axis=0) - a
-        us0 = excl(per_elem)
-        usd0 = excl(jnp.sum(sigma * dd, axis=1))
-        usdd0 = excl(sh2)
+        us0 = excl(-0.5 * jnp.sum(d * Ge_d, axis=1))
+        usd0 = excl(-jnp.sum(dd * Ge_d, axis=1))
+        usdd0 = excl(-jnp.sum(dd * Ge_dd, axis=1))
+        G_d = jnp.einsum("egab,eb->ega", ops.shortening, d)
+        G_dd = jnp.einsum("egab,eb->ega", ops.shortening, dd)
+        us = us0[:, None] + per_gauss(-0.5 * jnp.sum(d[:, None, :] * G_d, axis=2))
+        usd = usd0[:, None] + per_gauss(-jnp.sum(dd[:, None, :] * G_d, axis=2))
+        usdd = usdd0[:, None] + per_gauss(-jnp.sum(dd[:, None, :] * G_dd, axis=2))
+        u = u.at[..., 0].add(us)
+        ud = ud.at[..., 0].add(usd)
+        udd = udd.at[..., 0].set(usdd)
+        Nloc = Nloc.at[..., 0, :].add(-jnp.repeat(G_d, n_points // ng, axis=1))
     else:
         sigma = jnp.zeros((ne, N_ELEM_DOF))
-        us0 = usd0 = usdd0 = jnp.zeros(ne)
-
-    def per_element(de, dde, le, xe, ue, sec):
-        yz, frac = kinematics.section_points(sec)
-
-        def per_point(xi, p):
-            f = lambda x: kinematics.point_position(
-                x, le, xe, ue, xi, p[0], p[1], nonlinear=nonlinear, rotary_inertia=rotary
-            )
-            g = lambda x: jax.jvp(f, (x,), (dde,))[1]
-            u, ud = jax.jvp(f, (de,), (dde,))
-            udd = jax.jvp(g, (de,), (dde,))[1]
-            return u, jax.jacfwd(f)(de), ud, udd
-
-        out = jax.vmap(lambda xi: jax.vmap(lambda p: per_point(xi, p))(yz))(xg)
-        return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), out)
-
-    u, Nloc, ud, udd = jax.vmap(per_element)(d, dd, l, x0, us0, secs)
-    w = beam.point_masses().reshape(ne, -1)
-    ud = ud + usd0[:, None, None] * _EX[None, None, :]
-    udd = udd + usdd0[:, None, None] * _EX[None, None, :]
-    return u, Nloc, ud, udd, w, sigma
+    return u, Nloc, ud, udd, ops.masses, sigma
 
 
 def _prefix(beam: Beam, sigma):

@@ -486,8 +486,8 @@ class FlexibleBody(AbstractBody):
 
     def with_constants(self):
         if self.frames == 1:
-            return eqx.tree_at(lambda b: b.beam, self, self.beam.with_stiffness())
-        pieces = tuple(p.with_stiffness() for p in self.beam.split(self.frames))
+            return eqx.tree_at(lambda b: b.beam, self, self.beam.with_constants())
+        pieces = tuple(p.with_constants() for p in self.beam.split(self.frames))
         return eqx.tree_at(lambda b: b.kept_pieces, self, pieces, is_leaf=lambda x: x is None)
 
     def marker_names(self):
