@@ -269,10 +269,17 @@ class Beam(eqx.Module):
         return point_operators(self)
 
     # ------------------------------------------------------------------ foreshortening
+    def element_shortening(self) -> Float[Array, "ne 12 12"]:
+        """G_e (ne, 12, 12): each element's foreshortening is -1/2 d^T G_e d (the geometric
+        stiffness of a unit axial force; kept by :meth:`with_constants`)."""
+        if self.kept_operators is not None:
+            return self.kept_operators.element_shortening
+        return operators.element_shortening(self)
+
     def shortening_before(self, q_f: Float[Array, " nf"]) -> Float[Array, " ne"]:
         """Foreshortening accumulated by the elements before each element (paper Fig. 2)."""
         d = self.element_dofs(q_f)
-        G = self.operators().element_shortening
+        G = self.element_shortening()
         per_elem = -0.5 * jnp.einsum("ea,eab,eb->e", d, G, d)
         return jnp.cumsum(per_elem) - per_elem
 
@@ -325,18 +332,28 @@ class Beam(eqx.Module):
 
         return jax.vmap(per_element)(l, secs).reshape(-1)
 
+    def _centre_point(self, q_f, x_fraction: float):
+        """(d, l, S0, S1, x) at the centre-line point x = fraction * L: its element's
+        coordinates (12,), length, the shape rows and their slopes (4, 12) there (from
+        constants: the point is fixed), and its undeformed x plus the foreshortening."""
+        e, xi = self.locate(x_fraction)
+        d = _gather_padded(q_f, self.element_map[e])
+        l = self.element_lengths()[e]
+        S0, S1, _ = centerline_derivatives(xi, l)
+        x = self.element_starts()[e] + xi * l
+        if self.formulation == "nonlinear":
+            x = x + kinematics.partial_shortening(d, l, xi)
+            if e > 0:
+                before = _gather_padded(q_f, self.element_map[:e])  # (e, 12)
+                G = self.element_shortening()[:e]
+                x = x - 0.5 * jnp.einsum("ea,eab,eb->", before, G, before)
+        return d, l, S0, S1, x
+
     def displacement_at(self, q_f: Float[Array, " nf"], x_fraction: float) -> Float[Array, "3"]:
         """Body-frame position u_G of the centre-line point at x = fraction * L: paper 2.8 at
         y = z = 0, ``(x + u0 + u_s, v0, w0)``."""
-        e, xi = self.locate(x_fraction)
-        d = self.element_dofs(q_f)[e]
-        l, x0 = self.element_lengths()[e], self.element_starts()[e]
-        S0, _, _ = centerline_derivatives(xi, l)  # from constants: xi is a fixed number
-        u = S0[:3] @ d
-        x = x0 + xi * l
-        if self.formulation == "nonlinear":
-            x = x + self.shortening_before(q_f)[e] + kinematics.partial_shortening(d, l, xi)
-        return u.at[0].add(x)
+        d, _, S0, _, x = self._centre_point(q_f, x_fraction)
+        return (S0[:3] @ d).at[0].add(x)
 
     def centerline_fractions(self, per_element: int = 8) -> np.ndarray:
         """Sample positions x / L: `per_element` equal steps in every element, plus the tip
@@ -368,15 +385,15 @@ class Beam(eqx.Module):
 
     def rotation_at(self, q_f: Float[Array, " nf"], x_fraction: float) -> Float[Array, "3"]:
         """Small cross-section rotations (theta_x, theta_y, theta_z) = (phi, -w0', v0')."""
-        e, xi = self.locate(x_fraction)
-        d = self.element_dofs(q_f)[e]
-        S0, S1, _ = centerline_derivatives(xi, self.element_lengths()[e])
-        return jnp.stack([S0[3] @ d, -(S1[2] @ d), S1[1] @ d])
+        d, _, S0, S1, _ = self._centre_point(q_f, x_fraction)
+        return jnp.stack([S0[3], -S1[2], S1[1]]) @ d
 
     def marker_frame(self, q_f: Float[Array, " nf"], x_fraction: float):
         """Position u_P (3,) and rotation A_P (3, 3) of a marker on the centre line, in the
         body frame; A_P from the small rotations by the 1-2-3 sequence (paper 3.7)."""
-        return self.displacement_at(q_f, x_fraction), rot_123(self.rotation_at(q_f, x_fraction))
+        d, _, S0, S1, x = self._centre_point(q_f, x_fraction)
+        theta = jnp.stack([S0[3], -S1[2], S1[1]]) @ d
+        return (S0[:3] @ d).at[0].add(x), rot_123(theta)
 
     # ------------------------------------------------------------------ body terms
     def inertia(self, q_f: Float[Array, " nf"]) -> ffr.BodyInertia:

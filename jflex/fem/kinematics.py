@@ -4,8 +4,9 @@ An element of length l [m] starts at x0 [m] along the undeformed centre line and
 12 nodal coordinates d = (u, v, w, phi, w', v') of its two nodes (see
 :mod:`jflex.fem.shape`). A material point at the local coordinate xi in [0, 1] and the
 section offset (y, z) [m] moves to the body-frame position u_G of paper eq. 2.8 (see
-:mod:`jflex.fem.beam`). :class:`jflex.fem.Beam` and :mod:`jflex.fem.structured` vmap these
-over elements and points.
+:mod:`jflex.fem.beam`). :class:`jflex.fem.Beam` vmaps these over elements and points;
+the body terms use their quadratics in d, built once (:mod:`jflex.fem.operators`, checked
+against these functions in the tests).
 """
 
 from __future__ import annotations

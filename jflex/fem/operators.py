@@ -38,7 +38,7 @@ from .shape import static_rows
 if TYPE_CHECKING:
     from .beam import Beam
 
-__all__ = ["PointOperators", "element_stiffness", "point_operators"]
+__all__ = ["PointOperators", "element_shortening", "element_stiffness", "point_operators"]
 
 
 class PointOperators(eqx.Module):
@@ -115,6 +115,11 @@ def _shortening_matrices(xi: np.ndarray, l) -> Float[Array, "ne n 12 12"]:
     return jnp.stack(out, axis=1)
 
 
+def element_shortening(beam: Beam) -> Float[Array, "ne 12 12"]:
+    """G_e (ne, 12, 12) of every element: its foreshortening is -1/2 d^T G_e d."""
+    return _shortening_matrices(np.ones(1), beam.element_lengths())[:, 0]
+
+
 def point_operators(beam: Beam) -> PointOperators:
     """The :class:`PointOperators` of `beam` at its lengths and sections (differentiable in
     both)."""
@@ -138,6 +143,6 @@ def point_operators(beam: Beam) -> PointOperators:
     x = x0[:, None, None] + l[:, None, None] * jnp.asarray(xg)[None, :, None]
     X = jnp.stack(jnp.broadcast_arrays(x, y[..., 0], z[..., 0]), axis=-1)  # (ne, ng, ns, 3)
     G = _shortening_matrices(xg, l)
-    Ge = _shortening_matrices(np.ones(1), l)[:, 0]
+    Ge = element_shortening(beam)
     masses = beam.point_masses().reshape(ne, -1)
     return PointOperators(X.reshape(ne, ng * ns, 3), L.reshape(ne, ng * ns, 3, 12), G, Ge, masses)

@@ -89,22 +89,45 @@ def equations_of_motion(model: Model, q: Float[Array, " n"], qd: Float[Array, " 
     return 0.5 * (M + M.T), Q
 
 
+def pose_jets(model: Model, q: Float[Array, " n"], qd: Float[Array, " n"], qdd, t):
+    """The body poses (R, A, q_f) of :func:`body_poses` with their first and second
+    derivatives along the motion ``q(s) = q + s q_dot + s^2/2 q_ddot, t + s`` at s = 0:
+    three lists (in model order) of the same structure. Everything that moves with the
+    bodies (their accelerations, the cut joints' constraints at acceleration level) follows
+    from these by the chain rule, without another pass through the tree."""
+    t = jnp.asarray(t, dtype=q.dtype)
+
+    def first(q_, qd_, t_):
+        poses = lambda a, b: body_poses(model, a, b)
+        return jax.jvp(poses, (q_, t_), (qd_, jnp.ones_like(t_)))
+
+    (poses, dposes), (_, ddposes) = jax.jvp(first, (q, qd, t), (qd, qdd, jnp.ones_like(t)))
+    return poses, dposes, ddposes
+
+
 def dynamic_residual(
-    model: Model, q: Float[Array, " n"], qd: Float[Array, " n"], qdd: Float[Array, " n"], t
+    model: Model,
+    q: Float[Array, " n"],
+    qd: Float[Array, " n"],
+    qdd: Float[Array, " n"],
+    t,
+    jets: tuple | None = None,
 ) -> Float[Array, " n"]:
     """``M*(q, t) q_ddot - Q*(q, q_dot, t)`` (n,) without forming M* or the body Jacobians.
 
     By d'Alembert: ``sum_b J_b^T (M_b v_dot_b - Q_b - F_b) - Q_joints``, where the body
-    accelerations ``v_dot_b = J_b q_ddot + a_b`` are one jvp of the velocity map along
-    (q_dot, q_ddot, 1) and ``J_b^T`` is its vjp in q_dot (the map is affine in q_dot).
-    The same terms as :func:`equations_of_motion` (tested to round-off) with no n-column
-    Jacobian inside: what an implicit integrator's Newton residual needs."""
+    quasi-velocities and accelerations ``v_dot_b = J_b q_ddot + a_b`` follow from the pose
+    jets (:func:`pose_jets`; pass `jets` when they are at hand): ``v = [R', vee(A^T A'),
+    q_f']``, ``v_dot = [R'', vee(A'^T A' + A^T A''), q_f'']``; ``J_b^T`` is the vjp of the
+    velocity map in q_dot (the map is affine in q_dot). The same terms as
+    :func:`equations_of_motion` (tested to round-off) with no n-column Jacobian inside:
+    what an implicit integrator's Newton residual needs."""
     t = jnp.asarray(t, dtype=q.dtype)
-    vel = lambda q_, qd_, t_: body_velocities(model, q_, qd_, t_)
-    v, vdot = jax.jvp(vel, (q, qd, t), (qd, qdd, jnp.ones_like(t)))
-    poses = body_poses(model, q, t)
+    poses, dposes, ddposes = pose_jets(model, q, qd, qdd, t) if jets is None else jets
     y = []
-    for b, (R, A, qf), vb, ab in zip(model.bodies, poses, v, vdot):
+    for b, (_, A, qf), (Rd, Ad, qfd), (Rdd, Add, qfdd) in zip(model.bodies, poses, dposes, ddposes):
+        vb = jnp.concatenate([Rd, vee(A.T @ Ad), qfd])
+        ab = jnp.concatenate([Rdd, vee(Ad.T @ Ad + A.T @ Add), qfdd])
         y.append(b.dynamic_force(A, vb, ab, qf, model.gravity))
     for ld in model.loads:
         body, marker = parse_marker(ld.marker)
@@ -112,7 +135,7 @@ def dynamic_residual(
             continue
         i = model.topology.body_names.index(body)
         y[i] = y[i] - _load_force(model, ld, i, marker, poses[i], t)
-    _, transpose = jax.vjp(lambda qd_: vel(q, qd_, t), qd)
+    _, transpose = jax.vjp(lambda qd_: body_velocities(model, q, qd_, t), qd)
     return transpose(y)[0] - joint_forces(model, q, qd, t)
 
 

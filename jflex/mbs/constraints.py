@@ -21,8 +21,7 @@ from . import assemble
 from .model import Model
 
 
-def _cut_frames(model: Model, q, t, delta=None):
-    poses = assemble.body_poses(model, q, t, delta)
+def _cut_frames(model: Model, poses):
     out = []
     for j in model.cut_joints:
         rp, Ap = assemble.marker_global(model, poses, j.parent)
@@ -31,15 +30,39 @@ def _cut_frames(model: Model, q, t, delta=None):
     return out
 
 
+def constraint_of_poses(model: Model, poses) -> Float[Array, " m"]:
+    """C (m,) of all cut joints for the body poses of :func:`jflex.mbs.assemble.body_poses`."""
+    parts = []
+    for j, (rp, Ap, rc, Ac) in zip(model.cut_joints, _cut_frames(model, poses)):
+        parts.append(j.motion.constraint(Ap.T @ (rc - rp), Ap.T @ Ac))
+    return jnp.concatenate(parts)
+
+
 def constraint_residual(model: Model, q: Float[Array, " n"], t, delta=None) -> Float[Array, " m"]:
     """C(q, t) (m,) of all cut joints, in joint order ([m] for positions, [-] for axes).
     `delta`: see :func:`jflex.mbs.assemble.body_poses`."""
     if model.n_constraints == 0:
         return jnp.zeros(0, dtype=q.dtype)
-    parts = []
-    for j, (rp, Ap, rc, Ac) in zip(model.cut_joints, _cut_frames(model, q, t, delta)):
-        parts.append(j.motion.constraint(Ap.T @ (rc - rp), Ap.T @ Ac))
-    return jnp.concatenate(parts)
+    return constraint_of_poses(model, assemble.body_poses(model, q, t, delta))
+
+
+def constraint_acceleration(model: Model, jets) -> Float[Array, " m"]:
+    """d^2/dt^2 C along the motion of :func:`jflex.mbs.assemble.pose_jets` (m,), from its
+    pose jets ``(P, P', P'')``: the second derivative of C(P + s P' + s^2/2 P'') at s = 0
+    (``C_q q_ddot - gamma``, the index-1 rows), through the cut joints' marker frames only."""
+    poses, dposes, ddposes = jets
+    if model.n_constraints == 0:
+        return jnp.zeros(0, dtype=poses[0][2].dtype) if poses else jnp.zeros(0)
+
+    def along(s):
+        path = jax.tree.map(
+            lambda p, dp, ddp: p + s * dp + 0.5 * s**2 * ddp, poses, dposes, ddposes
+        )
+        return constraint_of_poses(model, path)
+
+    rate = lambda s: jax.jvp(along, (s,), (jnp.ones_like(s),))[1]
+    zero = jnp.zeros((), dtype=poses[0][0].dtype)
+    return jax.jvp(rate, (zero,), (jnp.ones_like(zero),))[1]
 
 
 def constraint_jacobian(model: Model, q: Float[Array, " n"], t) -> Float[Array, "m n"]:
@@ -255,7 +278,7 @@ def cut_joint_wrenches(model: Model, q, t, lam: Float[Array, " m"]) -> Float[Arr
     if model.n_constraints == 0:
         return jnp.zeros((0, 6), dtype=q.dtype)
     out = []
-    frames = _cut_frames(model, q, t)
+    frames = _cut_frames(model, assemble.body_poses(model, q, t))
     for j, (rp, Ap, rc, Ac), (a, b) in zip(
         model.cut_joints, frames, model.topology.constraint_slices
     ):
@@ -273,7 +296,7 @@ def cut_joint_frames(model: Model, q, t) -> Float[Array, "k 3 3"]:
     """Global axes of every cut joint's child marker."""
     if not model.cut_joints:
         return jnp.zeros((0, 3, 3), dtype=q.dtype)
-    return jnp.stack([Ac for (_, _, _, Ac) in _cut_frames(model, q, t)])
+    return jnp.stack([Ac for (_, _, _, Ac) in _cut_frames(model, assemble.body_poses(model, q, t))])
 
 
 def momentum_jump(model: Model, y: Float[Array, " 2n"], tk) -> Float[Array, " 2n"]:

@@ -305,22 +305,19 @@ def _residual(x, p, method: GeneralizedAlpha):
     beta = method.coefficients()[3]
     qdd, lam = x[:n], x[n:]
     q, qd, _ = _kinematics(method, qdd, state, h)
-    r1 = assemble.dynamic_residual(model, q, qd, qdd, t1)
+    # the body poses and their derivatives along q(s) = q + s qd + s^2/2 qdd, t + s: the
+    # accelerations of the dynamic rows and, at h = 0, the constraints' second derivative
+    jets = assemble.pose_jets(model, q, qd, qdd, t1)
+    r1 = assemble.dynamic_residual(model, q, qd, qdd, t1, jets=jets)
     if m == 0:
         return r1
     C, vjp = jax.vjp(lambda q_: constraints.constraint_residual(model, q_, t1), q)
-
-    def acceleration_level():
-        # C along q(s) = q + s qd + s^2/2 qdd, t + s: its second derivative at s = 0
-        path = lambda s: constraints.constraint_residual(
-            model, q + s * qd + 0.5 * s**2 * qdd, t1 + s
-        )
-        rate = lambda s: jax.jvp(path, (s,), (jnp.ones_like(s),))[1]
-        zero = jnp.zeros((), dtype=q.dtype)
-        return jax.jvp(rate, (zero,), (jnp.ones_like(zero),))[1]
-
     h_safe = jnp.where(h > 0, h, 1.0)
-    rows = jax.lax.cond(h > 0, lambda: C / (beta * h_safe**2), acceleration_level)
+    rows = jax.lax.cond(
+        h > 0,
+        lambda: C / (beta * h_safe**2),
+        lambda: constraints.constraint_acceleration(model, jets),
+    )
     return jnp.concatenate([r1 + vjp(lam)[0], rows])
 
 

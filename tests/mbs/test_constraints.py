@@ -77,6 +77,38 @@ def test_velocity_and_bias_match_finite_differences_along_a_path():
     np.testing.assert_allclose(Cq @ a - gamma, d2C, atol=1e-6)
 
 
+@pytest.mark.parametrize("name", ["four-bar", "flexible slider-crank"])
+def test_acceleration_rows_from_the_pose_jets(name):
+    """constraint_acceleration (the cut joints' second derivative from the pose jets, what
+    the generalized-alpha start solves) equals C_q a - gamma from jacfwd and nested jvps of
+    C(q, t) itself, on a rigid four-bar and on the slider-crank, whose flexible crank
+    carries the rod and whose cut joints sit on beams; and the dynamic residual from the
+    same jets equals M q_ddot - Q of the dense route."""
+    from jflex import examples
+    from jflex.mbs import assemble
+
+    model = four_bar() if name == "four-bar" else examples.slider_crank().with_constants()
+    q0, _ = model.initial_state()
+    r = np.random.default_rng(11)
+    q = q0 + jnp.asarray(1e-3 * r.normal(size=model.n_coords))
+    v, a = (jnp.asarray(r.normal(size=model.n_coords)) for _ in range(2))
+
+    @jax.jit
+    def both(q, v, a):
+        jets = assemble.pose_jets(model, q, v, a, 0.3)
+        new = constraints.constraint_acceleration(model, jets)
+        Cq = constraints.constraint_jacobian(model, q, 0.3)
+        old = Cq @ a - constraints.constraint_bias(model, q, v, 0.3)
+        M, Q = assemble.equations_of_motion(model, q, v, 0.3)
+        return new, old, assemble.dynamic_residual(model, q, v, a, 0.3, jets=jets), M @ a - Q
+
+    new, old, r_jets, r_dense = both(q, v, a)
+    # the same derivatives in another order: a few ulps of the largest entry (2e-16 seen)
+    scale = np.max(np.abs(old))
+    np.testing.assert_allclose(new, old, rtol=0, atol=1e-14 * scale)
+    np.testing.assert_allclose(r_jets, r_dense, rtol=0, atol=1e-14 * np.max(np.abs(r_dense)))
+
+
 def test_assembly_closes_the_loop_with_the_closed_form_geometry():
     """The coupler angle starts 0.01 rad off; assembling keeps the crank where it is only
     approximately (minimum-norm), so compare the rocker angle for the assembled crank."""
