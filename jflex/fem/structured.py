@@ -19,7 +19,7 @@ with a program whose size does not depend on nf.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
@@ -55,13 +55,47 @@ def _scatter_blocks(beam: Beam, D):
     return full.at[idx[:, :, None], idx[:, None, :]].add(D)[:nf, :nf]
 
 
-def _point_data(beam: Beam, q_f, q_f_dot):
-    """Per element and mass point: u, Nloc, the local parts of udot and uddot0, weights.
+class _LocalJacobian(NamedTuple):
+    """``Nloc_p = L_p - e_x (G_g d)^T`` (3, 12) of every mass point, kept factored: the
+    linear maps L (ne, Pe, 3, 12) and the foreshortening rows ``G_g d`` (ne, ng, 12), None
+    for the linear formulation. Products with it never form the (ne, Pe, 3, 12) array."""
 
-    Shapes (ne, Pe, ...), Pe = Gauss points x section points; plus per element sigma. From
-    the precomputed quadratics of :mod:`jflex.fem.operators`: ``u = X + L d + e_x us``,
-    ``Nloc = L - e_x (G_g d)^T``, with the foreshortening ``us``, its rate and its
-    second-order rate ``-dd^T G dd`` accumulated before the element and inside it.
+    L: Array
+    Gd: Array | None
+
+    def full(self) -> Array:
+        if self.Gd is None:
+            return self.L
+        per_point = jnp.repeat(self.Gd, self.L.shape[1] // self.Gd.shape[1], axis=1)
+        return self.L.at[..., 0, :].add(-per_point)
+
+    def apply(self, d: Array) -> Array:
+        """Nloc_p d_e (ne, Pe, 3) for element vectors d (ne, 12)."""
+        out = jnp.einsum("epia,ea->epi", self.L, d)
+        if self.Gd is None:
+            return out
+        ne, ng = self.Gd.shape[:2]
+        short = jnp.repeat(jnp.einsum("ega,ea->eg", self.Gd, d), out.shape[1] // ng, axis=1)
+        return out.at[..., 0].add(-short)
+
+    def transpose(self, y: Array) -> Array:
+        """sum_p Nloc_p^T y_p (ne, 12) for point vectors y (ne, Pe, 3)."""
+        out = jnp.einsum("epia,epi->ea", self.L, y)
+        if self.Gd is None:
+            return out
+        ne, ng = self.Gd.shape[:2]
+        yx = jnp.sum(y[..., 0].reshape(ne, ng, -1), axis=2)  # (ne, ng)
+        return out - jnp.einsum("ega,eg->ea", self.Gd, yx)
+
+
+def _point_data(beam: Beam, q_f, q_f_dot):
+    """Per element and mass point: u, the local Jacobian Nloc (:class:`_LocalJacobian`),
+    the local parts of udot and uddot0, weights; plus per element sigma.
+
+    Shapes (ne, Pe, ...), Pe = Gauss points x section points. From the precomputed
+    quadratics of :mod:`jflex.fem.operators`: ``u = X + L d + e_x us``, ``Nloc = L - e_x
+    (G_g d)^T``, with the foreshortening ``us``, its rate and its second-order rate
+    ``-dd^T G dd`` accumulated before the element and inside it.
     """
     ops = beam.operators()
     d = beam.element_dofs(q_f)
@@ -69,7 +103,6 @@ def _point_data(beam: Beam, q_f, q_f_dot):
     ne, n_points = ops.masses.shape
     u = ops.positions + jnp.einsum("epia,ea->epi", ops.linear, d)
     ud = jnp.einsum("epia,ea->epi", ops.linear, dd)
-    Nloc = ops.linear
     udd = jnp.zeros_like(u)
     if beam.formulation == "nonlinear":
         ng = ops.shortening.shape[1]
@@ -89,10 +122,11 @@ def _point_data(beam: Beam, q_f, q_f_dot):
         u = u.at[..., 0].add(us)
         ud = ud.at[..., 0].add(usd)
         udd = udd.at[..., 0].set(usdd)
-        Nloc = Nloc.at[..., 0, :].add(-jnp.repeat(G_d, n_points // ng, axis=1))
+        jac = _LocalJacobian(ops.linear, G_d)
     else:
         sigma = jnp.zeros((ne, N_ELEM_DOF))
-    return u, Nloc, ud, udd, ops.masses, sigma
+        jac = _LocalJacobian(ops.linear, None)
+    return u, jac, ud, udd, ops.masses, sigma
 
 
 def _prefix(beam: Beam, sigma):
@@ -115,7 +149,8 @@ def terms(
     sum w N^T b (nf)]`` with ``b = omega x (omega x u) + 2 omega x udot + uddot0``; see
     :func:`quadratic_velocity`.
     """
-    u, Nloc, ud, udd, w, sigma = _point_data(beam, q_f, q_f_dot)
+    u, jac, ud, udd, w, sigma = _point_data(beam, q_f, q_f_dot)
+    Nloc = jac.full()
     nonlinear = beam.formulation == "nonlinear"
     mass = jnp.sum(w)
     S = jnp.einsum("ep,epi->i", w, u)
@@ -147,16 +182,16 @@ def terms(
     return inert, jnp.concatenate([Qr, Qt, Qf])
 
 
-def _transpose(beam: Beam, Nloc, sigma, y):
+def _transpose(beam: Beam, jac: _LocalJacobian, sigma, y):
     """``sum_p N_p^T y_p`` (nf,) for body-frame point vectors y (ne, Pe, 3), with N_p of the
     module docstring: the element sums scattered, plus ``C^T z`` (z_e = sum_p y_p[x]) as
     ``sum_e' E_e'^T sigma_e' sum_{e > e'} z_e``: O(nf), no prefix matrix."""
-    f = scatter(beam, jnp.einsum("epia,epi->ea", Nloc, y))
+    f = jac.transpose(y)
     if beam.formulation == "nonlinear":
         z = jnp.sum(y[..., 0], axis=1)
         after = jnp.sum(z) - jnp.cumsum(z)
-        f = f + scatter(beam, sigma * after[:, None])
-    return f
+        f = f + sigma * after[:, None]
+    return scatter(beam, f)
 
 
 def inertial_force(
@@ -178,9 +213,9 @@ def inertial_force(
     iteration needs."""
     omega, q_f_dot = v[3:6], v[6:]
     R_ddot, alpha, q_f_ddot = v_dot[:3], v_dot[3:6], v_dot[6:]
-    u, Nloc, ud, udd, w, sigma = _point_data(beam, q_f, q_f_dot)
+    u, jac, ud, udd, w, sigma = _point_data(beam, q_f, q_f_dot)
     d2 = beam.element_dofs(q_f_ddot)
-    acc = jnp.einsum("epia,ea->epi", Nloc, d2)
+    acc = jac.apply(d2)
     if beam.formulation == "nonlinear":
         s = jnp.sum(sigma * d2, axis=1)
         acc = acc + (jnp.cumsum(s) - s)[:, None, None] * _EX[None, None, :]
@@ -196,8 +231,8 @@ def inertial_force(
     wa = w[..., None] * a
     f_r = A @ jnp.sum(wa, axis=(0, 1))
     f_t = jnp.sum(jnp.cross(u, wa), axis=(0, 1))
-    f_f = _transpose(beam, Nloc, sigma, wa)
-    mff_qd = _transpose(beam, Nloc, sigma, w[..., None] * ud)
+    f_f = _transpose(beam, jac, sigma, wa)
+    mff_qd = _transpose(beam, jac, sigma, w[..., None] * ud)
     return jnp.concatenate([f_r, f_t, f_f]), mff_qd
 
 
