@@ -57,8 +57,8 @@ def body_poses(model: Model, q: Float[Array, " n"], t, delta=None) -> list:
     return [tuple(p) for p in poses]
 
 
-def body_velocities(model: Model, q, qd, t) -> list:
-    """Quasi-velocity ``[R_dot, omega (body frame), q_f_dot]`` of every body."""
+def poses_and_velocities(model: Model, q, qd, t) -> tuple[list, list]:
+    """:func:`body_poses` and :func:`body_velocities` from one pass through the tree."""
     t = jnp.asarray(t, dtype=q.dtype)
     poses, dposes = jax.jvp(
         lambda q_, t_: body_poses(model, q_, t_), (q, t), (qd, jnp.ones_like(t))
@@ -66,7 +66,12 @@ def body_velocities(model: Model, q, qd, t) -> list:
     out = []
     for (R, A, qf), (Rd, Ad, qfd) in zip(poses, dposes):
         out.append(jnp.concatenate([Rd, vee(A.T @ Ad), qfd]))
-    return out
+    return poses, out
+
+
+def body_velocities(model: Model, q, qd, t) -> list:
+    """Quasi-velocity ``[R_dot, omega (body frame), q_f_dot]`` of every body."""
+    return poses_and_velocities(model, q, qd, t)[1]
 
 
 def equations_of_motion(model: Model, q: Float[Array, " n"], qd: Float[Array, " n"], t):

@@ -313,8 +313,9 @@ class ModalBody(AbstractModalBody):
     def stiffening_ratio(self, q_f, omega, force):
         """For the linear formulation the larger of the beam's ratio at ``T eta``
         (:meth:`jflex.fem.Beam.stiffening_ratio`: the axial strain through the slopes) and
-        :meth:`spin_stiffening_ratio` (the centrifugal foreshortening it leaves out: a few
-        bending modes carry no axial strain); 0 for the nonlinear formulation, whose
+        :meth:`spin_stiffening_ratio` (the foreshortening stiffness of the centrifugal field
+        and of the specific force `force` along the beam, which it leaves out: a few bending
+        modes carry no axial strain); 0 for the nonlinear formulation, whose
         invariants include the stiffening."""
         if self.beam.formulation != "linear":
             return jnp.zeros(())

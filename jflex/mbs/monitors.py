@@ -10,7 +10,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._results import RESULTS
-from .assemble import body_poses, body_velocities
+from .assemble import poses_and_velocities
 from .model import Model
 
 
@@ -45,7 +45,7 @@ def stiffening_ratios(
     zero = jnp.zeros(3, dtype=q.dtype)
     motion = {}
     if any(b.stiffening_needs_spin for _, b, _ in flexible):
-        poses, velocities = body_poses(model, q, t), body_velocities(model, q, qd, t)
+        poses, velocities = poses_and_velocities(model, q, qd, t)
         for i, b, _ in flexible:
             if b.stiffening_needs_spin:
                 A, v = poses[i][1], velocities[i]
