@@ -32,6 +32,26 @@ def fat_beam(n_elements: int = 3, **kwargs) -> Beam:
     return Beam(section=kwargs.pop("section", fat_section()), n_elements=n_elements, **kwargs)
 
 
+THIN_SECTION = BeamSection(E=1.5, G=0.7, rho=2.0, A=0.3, Iy=0.01, Iz=0.02, J=0.025)
+
+
+def two_section_beam(
+    formulation="nonlinear", reference="clamped-free", rotary_inertia=True
+) -> Beam:
+    """Four unequal elements of a fat and a thin section: element-level code that mixes up
+    elements, sections or lengths shows in every term."""
+    return Beam(
+        1.3,
+        [fat_section(), THIN_SECTION],
+        4,
+        section_of_element=[0, 1, 1, 0],
+        element_fractions=[0.3, 0.2, 0.25, 0.25],
+        formulation=formulation,
+        reference=reference,
+        rotary_inertia=rotary_inertia,
+    )
+
+
 def rel_err(a, b) -> float:
     """max |a - b| / max |b|: the error relative to the largest entry of the reference."""
     a, b = np.asarray(a), np.asarray(b)

@@ -8,27 +8,16 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import fat_section, rel_err, terms_by_points
+from helpers import rel_err, terms_by_points, two_section_beam
 
 from jflex._math import rotvec
-from jflex.fem import Beam, BeamSection, ffr
+from jflex.fem import ffr
 from jflex.fem.structured import quadratic_velocity
 
 FIELDS = ("mass", "first_moment", "inertia", "Nbar", "M_tf", "M_ff")
 
 
-def _beam(formulation, reference, rotary_inertia):
-    thin = BeamSection(E=1.5, G=0.7, rho=2.0, A=0.3, Iy=0.01, Iz=0.02, J=0.025)
-    return Beam(
-        1.3,
-        [fat_section(), thin],
-        4,
-        section_of_element=[0, 1, 1, 0],
-        element_fractions=[0.3, 0.2, 0.25, 0.25],
-        formulation=formulation,
-        reference=reference,
-        rotary_inertia=rotary_inertia,
-    )
+_beam = two_section_beam
 
 
 @eqx.filter_jit

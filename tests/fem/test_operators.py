@@ -8,25 +8,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import fat_section, rel_err
+from helpers import THIN_SECTION, rel_err, two_section_beam
 
 from jflex._math import axis_angle, rot_123, skew, vee
-from jflex.fem import Beam, BeamSection, kinematics
+from jflex.fem import kinematics
 from jflex.fem.quadrature import gauss_legendre
 
-THIN = BeamSection(E=1.5, G=0.7, rho=2.0, A=0.3, Iy=0.01, Iz=0.02, J=0.025)
+THIN = THIN_SECTION
 
 
-def _beam(rotary_inertia=True, formulation="nonlinear"):
-    return Beam(
-        1.3,
-        [fat_section(), THIN],
-        4,
-        section_of_element=[0, 1, 1, 0],
-        element_fractions=[0.3, 0.2, 0.25, 0.25],
-        rotary_inertia=rotary_inertia,
-        formulation=formulation,
-    )
+def _beam(rotary_inertia=True):
+    return two_section_beam(rotary_inertia=rotary_inertia)
 
 
 @pytest.mark.parametrize("rotary_inertia", [True, False])
