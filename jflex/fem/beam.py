@@ -235,7 +235,7 @@ class Beam(eqx.Module):
         if len(self.sections) == 1:
             return jax.tree.map(lambda a: jnp.broadcast_to(a, (ne,)), self.sections[0])
         stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *self.sections)
-        if np.array_equal(idx, np.arange(ne)):
+        if len(self.sections) == ne and np.array_equal(idx, np.arange(ne)):
             return stacked
         return jax.tree.map(lambda a: _gather_padded(a, idx, pad=False), stacked)
 
@@ -532,10 +532,10 @@ class Beam(eqx.Module):
         """This beam with K_f and its element matrices assembled once and kept
         (:meth:`stiffness` and :meth:`element_stiffness` then return them).
 
-        For the integrators, which call it before their time loop: the residual at every
-        step then holds no Hessian of the strain energy, and reverse mode maps K_f's
-        cotangent to the section's parameters once instead of at every step. A kept matrix
-        does not follow later edits of the section (it is built from the values here)."""
+        Part of :meth:`with_constants` (what the integrators call before their time loop):
+        reverse mode then maps K_f's cotangent to the section's parameters once instead of
+        at every step. A kept matrix does not follow later edits of the section (it is
+        built from the values here)."""
         return eqx.tree_at(
             lambda b: (b.stiffness_matrix, b.element_stiffness_matrices),
             self,

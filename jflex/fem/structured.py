@@ -74,7 +74,7 @@ class _LocalJacobian(NamedTuple):
         out = jnp.einsum("epia,ea->epi", self.L, d)
         if self.Gd is None:
             return out
-        ne, ng = self.Gd.shape[:2]
+        ng = self.Gd.shape[1]
         short = jnp.repeat(jnp.einsum("ega,ea->eg", self.Gd, d), out.shape[1] // ng, axis=1)
         return out.at[..., 0].add(-short)
 

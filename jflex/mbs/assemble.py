@@ -97,9 +97,9 @@ def equations_of_motion(model: Model, q: Float[Array, " n"], qd: Float[Array, " 
 def pose_jets(model: Model, q: Float[Array, " n"], qd: Float[Array, " n"], qdd, t):
     """The body poses (R, A, q_f) of :func:`body_poses` with their first and second
     derivatives along the motion ``q(s) = q + s q_dot + s^2/2 q_ddot, t + s`` at s = 0:
-    three lists (in model order) of the same structure. Everything that moves with the
-    bodies (their accelerations, the cut joints' constraints at acceleration level) follows
-    from these by the chain rule, without another pass through the tree."""
+    three lists (in model order) of the same structure. The bodies' accelerations and the
+    cut joints' constraints at acceleration level follow from these by the chain rule,
+    without another second-order pass through the tree."""
     t = jnp.asarray(t, dtype=q.dtype)
 
     def first(q_, qd_, t_):

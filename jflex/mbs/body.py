@@ -396,7 +396,7 @@ class FlexibleBody(AbstractBody):
     beam: Beam
     marker_fractions: dict[str, float] = eqx.field(static=True)
     frames: int = eqx.field(static=True)
-    # the pieces with their stiffness kept (see `with_constants`); None: split where used
+    # the pieces with their constants kept (see `with_constants`); None: split where used
     kept_pieces: tuple[Beam, ...] | None
 
     def __init__(

@@ -8,10 +8,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import THIN_SECTION, rel_err, two_section_beam
+from helpers import THIN_SECTION, fat_section, rel_err, two_section_beam
 
 from jflex._math import axis_angle, rot_123, skew, vee
-from jflex.fem import kinematics
+from jflex.fem import Beam, kinematics
 from jflex.fem.quadrature import gauss_legendre
 
 THIN = THIN_SECTION
@@ -144,3 +144,26 @@ def test_compact_rotation_helpers():
     assert rel_err(vee(skew(a)), a) < 1e-15
     m = jnp.asarray(rng.normal(size=(3, 3)))
     assert rel_err(vee(m), vee(0.5 * (m - m.T))) < 1e-15
+
+
+def test_pieces_of_a_beam_with_a_section_per_element_keep_their_own():
+    """A piece of :meth:`Beam.split` holds all of the parent's sections but uses only its
+    own elements': its element matrices are the parent's for those elements, and a body on
+    two frames has the beam's mass (a section left unused by a beam is ignored too)."""
+    from jflex.mbs import FlexibleBody
+
+    sections = [fat_section(E=1.0 + i, rho=1.0 + 0.5 * i) for i in range(4)]
+    beam = Beam(1.3, sections, 4, element_fractions=[0.3, 0.2, 0.25, 0.25])
+    K = beam.element_stiffness()
+    for piece, (a, b) in zip(beam.split(2), ((0, 2), (2, 4))):
+        np.testing.assert_array_equal(piece.element_sections().E, [1.0 + i for i in range(a, b)])
+        assert rel_err(piece.element_stiffness(), K[a:b]) < 1e-14
+        assert (
+            rel_err(piece.with_constants().operators().masses, beam.operators().masses[a:b]) < 1e-15
+        )
+    body = FlexibleBody("b", beam, frames=2).with_constants()
+    mass = eqx.filter_jit(lambda b: b.inertia(jnp.zeros(b.n_coords)).mass)(body)
+    assert rel_err(mass, beam.mass()) < 1e-15
+    unused = Beam(1.3, [sections[1], sections[2]], 1, section_of_element=[0])
+    assert rel_err(unused.mass(), Beam(1.3, sections[1], 1).mass()) == 0.0
+    assert unused.element_stiffness().shape == (1, 12, 12)
