@@ -2,6 +2,13 @@ import os
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# XLA's LLVM back end at -O0 for the suite: its programs are compiled once and run briefly,
+# so compiling dominates the suite's time (clean clone, 2 cores: 31 min at the default,
+# 22.5 min at -O0). The operations are the same, only their machine code is less optimised:
+# every test passes at unchanged tolerances. benchmarks/ and jflex itself use the default.
+_xla_flags = os.environ.get("XLA_FLAGS", "")
+if "xla_backend_optimization_level" not in _xla_flags:
+    os.environ["XLA_FLAGS"] = f"{_xla_flags} --xla_backend_optimization_level=0".strip()
 # the persistent compilation cache of the suite (not the user's ~/.cache/jflex): a second
 # run, or a CI run that restores this directory, skips XLA compilation of unchanged programs
 os.environ.setdefault("JFLEX_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jflex-cache"))
