@@ -16,9 +16,10 @@ from jflex.solvers import Explicit
 
 TIGHT_EXPLICIT = Explicit(rtol=1e-10, atol=1e-12)
 
-# the spatial manipulator (1 element), hub start at 0.05 s and pitch start at 0.1 s:
+# the spatial manipulator (1 element), hub start at 0.05 s and pitch start at 0.1 s, to
+# 0.12 s:
 # three driver segments, two impulsive momentum jumps
-MAN_T1 = 0.2
+MAN_T1 = 0.12
 MAN_TS = np.linspace(0.0, MAN_T1, 5)
 MAN_P = {
     "youngs_modulus": 7e10,
