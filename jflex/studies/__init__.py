@@ -4,7 +4,8 @@
   to outputs as one jitted, differentiable function (:func:`trajectory`); the derivative modes.
 - :mod:`~jflex.studies.batch`: batches of parameter sets (:func:`stack`), mapped over all
   devices (:func:`sharded_map`); on one device, ``jax.vmap`` of a :func:`trajectory`.
-- :mod:`~jflex.studies.identify`: least-squares identification (:func:`fit`).
+- :mod:`~jflex.studies.identify`: least-squares identification (:func:`fit`), by
+  :mod:`~jflex.studies.levenberg_marquardt` on the host over one compiled program.
 - :mod:`~jflex.studies.design`: smooth peaks, mass budgets, :func:`minimize`.
 - :mod:`~jflex.studies.linearize`: linearisation, modes, Campbell diagrams.
 """
