@@ -17,6 +17,7 @@ from .design import minimize as minimize
 from .design import smooth_peak as smooth_peak
 from .design import stepped_spin_up_beam as stepped_spin_up_beam
 from .gradients import parametrize as parametrize
+from .gradients import simulation_failures_raised as simulation_failures_raised
 from .gradients import trajectory as trajectory
 from .identify import fit as fit
 from .linearize import Linearization as Linearization

@@ -1,5 +1,6 @@
 """Design optimisation: smooth peaks of a trajectory, a mass budget built into the design
-variables, and a gradient-based minimiser (optimistix BFGS with forward-mode gradients).
+variables, and a gradient-based minimiser (BFGS on the host over one compiled
+value-and-gradient program, forward-mode gradients; or any optimistix minimiser).
 
 Smooth peak: the peak ``max_i |x_i|`` of a saved trajectory is not differentiable where
 the maximum switches between save times; :func:`smooth_peak` is the p-mean
@@ -22,12 +23,17 @@ from collections.abc import Callable
 
 import equinox as eqx
 import jax
+import jax.flatten_util
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float, PyTree
 
 from .. import mbs
+from .._results import SimulationError
 from ..fem import Beam, BeamSection
+from .bfgs import bfgs
+from .gradients import simulation_failures_raised
 
 
 def smooth_peak(x: Float[Array, "..."], p: float = 8.0) -> Float[Array, ""]:
@@ -98,23 +104,75 @@ def minimize(
     x0: PyTree,
     *,
     solver: optx.AbstractMinimiser | None = None,
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
     max_steps: int = 50,
+    progress: bool = False,
     throw: bool = True,
 ) -> Optimum:
-    """Minimise a scalar objective with optimistix (default BFGS, rtol 1e-6, atol 1e-8),
-    gradients by forward mode (build the simulation with ``mode="forward"``)."""
-    solver = optx.BFGS(rtol=1e-6, atol=1e-8) if solver is None else solver
-    sol = optx.minimise(
-        lambda x, args: objective(x),
-        solver,
-        x0,
+    """Minimise a scalar objective from `x0` (a pytree of arrays), gradients by forward mode
+    (build the simulation with ``mode="forward"``).
+
+    **Arguments:**
+    - `objective`: x -> scalar; it is traced (``jax.jacfwd``).
+    - `solver`: None (default): BFGS on the host (:mod:`jflex.studies.bfgs`), one
+      compiled value-and-gradient program for every evaluation, so the simulation's
+      derivative compiles once; or an optimistix minimiser, run traced (it can be jitted
+      or vmapped itself; its own tolerances: `rtol`, `atol`, `progress` do not apply).
+    - `rtol`, `atol`: converged when an accepted step moves every variable by less than
+      ``atol + rtol |x|`` and the objective by less than ``atol + rtol |f|``.
+    - `max_steps`: evaluations after the first (line-search trials count).
+    - `progress`: print each step's objective and size to stderr.
+    - `throw`: raise RuntimeError when it does not converge (else ``ok`` is False).
+
+    Raises ValueError before iterating when the objective or its gradient at `x0` is not
+    finite.
+    """
+    if solver is not None:
+        sol = optx.minimise(
+            lambda x, args: objective(x),
+            solver,
+            x0,
+            max_steps=max_steps,
+            throw=throw,
+            options={"autodiff_mode": "fwd"},
+        )
+        return Optimum(
+            x=sol.value,
+            value=objective(sol.value),
+            steps=sol.stats["num_steps"],
+            ok=sol.result == optx.RESULTS.successful,
+        )
+    x0 = jax.tree.map(lambda a: jnp.asarray(a, dtype=float), x0)
+    x0flat, unravel = jax.flatten_util.ravel_pytree(x0)
+
+    @jax.jit
+    def value_and_grad(xflat):
+        both = lambda xf: (objective(unravel(xf)),) * 2  # noqa: E731
+        g, f = jax.jacfwd(both, has_aux=True)(xflat)
+        return f, g
+
+    def evaluate(xflat):
+        with simulation_failures_raised():
+            return jax.device_get(value_and_grad(xflat))
+
+    res = bfgs(
+        evaluate,
+        np.asarray(x0flat),
+        failures=(SimulationError,),
+        rtol=rtol,
+        atol=atol,
         max_steps=max_steps,
-        throw=throw,
-        options={"autodiff_mode": "fwd"},
+        progress=progress,
     )
+    if throw and not res.converged:
+        raise RuntimeError(
+            f"jflex.studies.minimize: {res.message} (objective {res.f:.8g}); raise "
+            "max_steps, start elsewhere, or pass throw=False"
+        )
     return Optimum(
-        x=sol.value,
-        value=objective(sol.value),
-        steps=sol.stats["num_steps"],
-        ok=sol.result == optx.RESULTS.successful,
+        x=unravel(jnp.asarray(res.x)),
+        value=jnp.asarray(res.f),
+        steps=jnp.asarray(res.steps),
+        ok=jnp.asarray(res.converged),
     )

@@ -123,7 +123,8 @@ def trajectory(
       simulated time; under ``jax.vmap(f)`` (checked on the host for the whole batch) it
       names the members that failed, and under ``jax.grad`` it raises the same way.
       Under the caller's ``jax.jit`` the check runs inside the compiled program and JAX's
-      runtime error carries the same message. With False, `f` returns ``(output,
+      runtime error carries the same message (call the program inside
+      :func:`simulation_failures_raised` to get the SimulationError itself). With False, `f` returns ``(output,
       result)``; a failed run's outputs hold inf where they would be NaN (its saved values
       after the failure are inf) and their derivatives in the parameters are NaN (also as
       a member of a vmapped batch; the other members' are unchanged), so a loss over a
@@ -161,19 +162,12 @@ def trajectory(
         if not throw:
             out, result, _ = run(params)
             return _mark_failed(out, result, params), result
-        _LAST_FAILURE[0] = None
-        try:
-            with _quiet_callback_log():
-                out, result, t_end = run(params)
-                try:  # called with values: check them here
-                    codes, times = np.asarray(result), np.asarray(t_end)
-                except (jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
-                    return _check_on_host(out, result, t_end)  # traced: check when it runs
-        except jax.errors.JaxRuntimeError:
-            msg, _LAST_FAILURE[0] = _LAST_FAILURE[0], None
-            if msg is None:
-                raise
-            raise SimulationError(msg) from None
+        with simulation_failures_raised():
+            out, result, t_end = run(params)
+            try:  # called with values: check them here
+                codes, times = np.asarray(result), np.asarray(t_end)
+            except (jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
+                return _check_on_host(out, result, t_end)  # traced: check when it runs
         msg = failure_message(codes, times)
         if msg:
             raise SimulationError(msg)
@@ -202,6 +196,23 @@ def _quiet_callback_log():
 
 
 _LAST_FAILURE: list[str | None] = [None]  # the host check's message, for `f` to re-raise
+
+
+@contextlib.contextmanager
+def simulation_failures_raised():
+    """Around a call of a compiled program that contains :func:`trajectory` functions
+    (traced into it): the runtime error that a failed run's host check raises inside the
+    program comes out as :class:`jflex.SimulationError` with its message; any other error
+    passes unchanged."""
+    _LAST_FAILURE[0] = None
+    try:
+        with _quiet_callback_log():
+            yield
+    except Exception as e:  # JAX wraps the callback's exception (its type varies by jaxlib)
+        msg, _LAST_FAILURE[0] = _LAST_FAILURE[0], None
+        if msg is None or isinstance(e, SimulationError):
+            raise
+        raise SimulationError(msg) from None
 
 
 def failure_message(result, t_end) -> str:

@@ -27,6 +27,8 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float, PyTree
 
+from .._results import SimulationError
+from .gradients import simulation_failures_raised
 from .levenberg_marquardt import levenberg_marquardt
 
 
@@ -92,9 +94,14 @@ def fit(
             J, r = jax.jacfwd(r_of, has_aux=True)(zflat)
             return r, J
 
+        def evaluate(zflat):
+            with simulation_failures_raised():
+                return jax.device_get(residual_and_jacobian(zflat))
+
         lm = levenberg_marquardt(
-            residual_and_jacobian,
+            evaluate,
             np.asarray(z0flat),
+            failures=(SimulationError,),
             rtol=rtol,
             atol=atol,
             max_steps=max_steps,

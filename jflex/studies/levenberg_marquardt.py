@@ -47,10 +47,13 @@ def levenberg_marquardt(
     atol: float,
     max_steps: int,
     progress: bool = False,
+    failures: tuple[type[Exception], ...] = (),
 ) -> LMResult:
     """Minimise ``|r(z)|^2 / 2`` from `z0` (k,); `residual_and_jacobian`: z (k,) -> (r (N,),
-    J (N, k)). A trial point whose residuals are not finite is rejected like one that
-    raises the cost. Raises ValueError when the residuals at `z0` are not finite."""
+    J (N, k)). A trial point whose residuals are not finite, or whose evaluation raises one
+    of `failures` (e.g. a failed simulation), is rejected like one that raises the cost.
+    Raises ValueError when the residuals at `z0` are not finite (`failures` raised there
+    pass through)."""
     z = np.asarray(z0, dtype=float)
     r, J = _evaluate(residual_and_jacobian, z)
     if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
@@ -70,7 +73,12 @@ def levenberg_marquardt(
             h = np.linalg.solve(A + mu * np.diag(D), -g)
         except np.linalg.LinAlgError:
             h = None
-        trial = None if h is None else _evaluate(residual_and_jacobian, z + h)
+        trial, why = None, "singular"
+        if h is not None:
+            try:
+                trial, why = _evaluate(residual_and_jacobian, z + h), "not finite"
+            except failures as e:
+                why = f"failed: {e}"
         ok = trial is not None and np.all(np.isfinite(trial[0])) and np.all(np.isfinite(trial[1]))
         if ok:
             r_new, J_new = trial
@@ -95,7 +103,7 @@ def levenberg_marquardt(
                 return LMResult(z, r, J, step, True, "converged")
         else:
             mu, nu = mu * nu, 2.0 * nu
-            _report(progress, step, cost, mu, "rejected" if ok else "rejected (not finite)")
+            _report(progress, step, cost, mu, "rejected" if ok else f"rejected ({why})")
             if mu > _DAMPING_MAX:
                 return LMResult(
                     z, r, J, step, False, "no step lowers the cost (damping beyond 1e30)"

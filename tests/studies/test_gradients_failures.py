@@ -132,3 +132,14 @@ def test_throw_under_grad_and_jit(hard):
     with pytest.raises(Exception, match=r"jflex study: the simulation failed at t = "):
         jax.jit(hard)(_p(FAST))
     np.testing.assert_array_equal(jax.jit(hard)(_p(SLOW)), hard(_p(SLOW)))
+    # ... and inside simulation_failures_raised it is the SimulationError itself, alone
+    with pytest.raises(jflex.SimulationError) as err:
+        with studies.simulation_failures_raised():
+            jax.jit(hard)(_p(FAST)).block_until_ready()
+    assert str(err.value).startswith("jflex study: the simulation failed at t = ")
+    assert "(max_steps_reached)" in str(err.value) and str(err.value).count("\n") == 0
+    with studies.simulation_failures_raised():
+        np.testing.assert_array_equal(jax.jit(hard)(_p(SLOW)), hard(_p(SLOW)))
+    with pytest.raises(ZeroDivisionError):  # other errors pass unchanged
+        with studies.simulation_failures_raised():
+            1 / 0

@@ -71,3 +71,24 @@ def test_zero_gradient_at_the_start_stops_at_once():
         lambda z: (np.zeros(2), np.ones((2, 1))), np.zeros(1), max_steps=10, **TOL
     )
     assert res.converged and res.steps == 0
+
+
+class _Failed(Exception):
+    pass
+
+
+def test_a_trial_that_fails_is_rejected(capsys):
+    calls = [0]
+
+    def fails_once(z):  # the first trial raises (a simulation that fails), then as before
+        calls[0] += 1
+        if calls[0] == 2:
+            raise _Failed("left the valid range")
+        return _rosenbrock(z)
+
+    res = levenberg_marquardt(
+        fails_once, np.array([-1.2, 1.0]), max_steps=100, progress=True, failures=(_Failed,), **TOL
+    )
+    assert "rejected (failed: left the valid range)" in capsys.readouterr().err.splitlines()[1]
+    assert res.converged, res.message
+    np.testing.assert_allclose(res.z, [1.0, 1.0], rtol=0, atol=1e-9)
