@@ -54,7 +54,8 @@ def newton(
     correction is below ``atol + rtol |x|`` (elementwise), or once the linear contraction
     of the last two corrections says the error left is (`stop_by_rate`; otherwise the
     last correction itself, leaving an error of about its size times the contraction
-    rate), or after `max_steps` updates.
+    rate), or after `max_steps` updates. A correction from a reused matrix that is not
+    smaller than the one before is not taken: the matrix is rebuilt at the iterate.
     J0inv full of NaN: build the matrix first. `coloring`: build it from grouped
     differences (:mod:`jflex.solvers.sparsity`) instead of one column per evaluation."""
     N = x0.shape[0]
@@ -89,11 +90,18 @@ def newton(
         rate = size / c["size_prev"]
         left = size * rate / jnp.where(rate < 1.0, 1.0 - rate, 1.0)
         by_rate = stop_by_rate & jnp.isfinite(c["size_prev"]) & (rate < 1.0) & (left < 1.0)
-        done = update & ((size < 1.0) | by_rate | ~jnp.isfinite(size))
+        # a reused matrix whose correction is not smaller than the last one diverges: its
+        # correction is not taken (in a strongly nonlinear step, e.g. just after an
+        # impulsive start, taking it throws the iterate away faster than fresh matrices
+        # bring it back); the matrix is rebuilt at the iterate, which stays
+        diverging = update & ~finished & ~(size < c["size_prev"])
+        done = update & ~diverging & ((size < 1.0) | by_rate | ~jnp.isfinite(size))
         # a stale matrix that contracts slowly (or diverges) is refreshed
-        refresh = jnp.where(update, (size > 0.25 * c["size_prev"]) & ~done, c["refresh"] & ~start)
+        refresh = jnp.where(
+            update, ((size > 0.25 * c["size_prev"]) | diverging) & ~done, c["refresh"] & ~start
+        )
         return dict(
-            x=jnp.where(update, x_new, x),
+            x=jnp.where(update & ~diverging, x_new, x),
             Jinv=Jinv,
             J=J,
             F0=jnp.where(start, Fp, c["F0"]),

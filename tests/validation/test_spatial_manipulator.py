@@ -111,3 +111,22 @@ def test_small_swings_have_the_analytic_period():
     analytic = 2 * np.pi / ((beta / L) ** 2 * np.sqrt(EI / rhoA))  # 0.3222 s
     # 1 element and the slow spin (+0.3 % stiffening) leave about 0.5 %
     assert period == pytest.approx(analytic, rel=0.01)
+
+
+def test_impulsive_start_of_four_frames_on_eight_elements(reference):
+    """The hub's impulsive start at 1 s rings the beam's highest modes: with 4 frames on 8
+    elements the first steps' accelerations reach ~1e5 and change by as much per 1 ms step,
+    and Newton's chord iterations (the matrix of the step before) diverged at t = 1.011 s.
+    Newton now drops a reused matrix's correction that does not shrink (and rebuilds the
+    matrix at the iterate). The run starts at rest in the static sag at 0.995 s (nothing
+    moves before 1 s) and passes the start; its tip stays within 1 % of the reference's
+    peak over these 30 ms."""
+    ex = jflex.examples.get_example("spatial-manipulator")
+    model = ex.build(n_elements=8, frames=4)
+    ts = np.linspace(0.995, 1.025, 31)
+    sol = jflex.simulate(model, 1.025, t0=0.995, ts=ts, y0=ex.initial_state(model), solver=SOLVER)
+    mag = np.asarray(ex.outputs(sol)["tip_magnitude"])
+    data = reference("spatial_manipulator.csv")
+    ref = np.interp(ts, data["t"], data["tip_magnitude"])
+    peak = np.max(np.abs(data["tip_magnitude"]))
+    assert np.max(np.abs(mag - ref)) < 0.01 * peak
