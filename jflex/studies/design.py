@@ -33,7 +33,7 @@ from .. import mbs
 from .._results import SimulationError
 from ..fem import Beam, BeamSection
 from .bfgs import bfgs
-from .gradients import simulation_failures_raised
+from .gradients import host_value_and_jacfwd
 
 
 def smooth_peak(x: Float[Array, "..."], p: float = 8.0) -> Float[Array, ""]:
@@ -146,18 +146,8 @@ def minimize(
     x0 = jax.tree.map(lambda a: jnp.asarray(a, dtype=float), x0)
     x0flat, unravel = jax.flatten_util.ravel_pytree(x0)
 
-    @jax.jit
-    def value_and_grad(xflat):
-        both = lambda xf: (objective(unravel(xf)),) * 2  # noqa: E731
-        g, f = jax.jacfwd(both, has_aux=True)(xflat)
-        return f, g
-
-    def evaluate(xflat):
-        with simulation_failures_raised():
-            return jax.device_get(value_and_grad(xflat))
-
     res = bfgs(
-        evaluate,
+        host_value_and_jacfwd(objective, unravel),
         np.asarray(x0flat),
         failures=(SimulationError,),
         rtol=rtol,

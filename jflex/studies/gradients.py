@@ -198,6 +198,25 @@ def _quiet_callback_log():
 _LAST_FAILURE: list[str | None] = [None]  # the host check's message, for `f` to re-raise
 
 
+def host_value_and_jacfwd(fn: Callable[[Any], Any], unravel: Callable[[Any], Any]):
+    """For the host-side loops of :func:`jflex.studies.fit` and
+    :func:`jflex.studies.minimize`: ``x (k,) -> (fn(unravel(x)), its forward-mode
+    Jacobian (..., k))`` as numpy arrays, by one jitted program (the value comes with the
+    Jacobian's tangents). A failed :func:`trajectory` run inside raises
+    :class:`jflex.SimulationError` (:func:`simulation_failures_raised`)."""
+
+    @jax.jit
+    def both(x):
+        jac, value = jax.jacfwd(lambda x_: (fn(unravel(x_)),) * 2, has_aux=True)(x)
+        return value, jac
+
+    def evaluate(x):
+        with simulation_failures_raised():
+            return jax.device_get(both(x))
+
+    return evaluate
+
+
 @contextlib.contextmanager
 def simulation_failures_raised():
     """Around a call of a compiled program that contains :func:`trajectory` functions

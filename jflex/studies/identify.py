@@ -28,7 +28,7 @@ import optimistix as optx
 from jaxtyping import Array, Float, PyTree
 
 from .._results import SimulationError
-from .gradients import simulation_failures_raised
+from .gradients import host_value_and_jacfwd
 from .levenberg_marquardt import levenberg_marquardt
 
 
@@ -87,19 +87,8 @@ def fit(
         return residuals(to_params(z))
 
     if solver is None:
-
-        @jax.jit
-        def residual_and_jacobian(zflat):
-            r_of = lambda zf: (fn(unravel(zf), None),) * 2  # noqa: E731
-            J, r = jax.jacfwd(r_of, has_aux=True)(zflat)
-            return r, J
-
-        def evaluate(zflat):
-            with simulation_failures_raised():
-                return jax.device_get(residual_and_jacobian(zflat))
-
         lm = levenberg_marquardt(
-            evaluate,
+            host_value_and_jacfwd(lambda z: fn(z, None), unravel),
             np.asarray(z0flat),
             failures=(SimulationError,),
             rtol=rtol,
