@@ -1,6 +1,6 @@
 """Accuracy and cost of beams carried by k floating frames (FlexibleBody(frames=k)).
 
-    python benchmarks/convergence_frames.py [--spin-up 1 2 4 8] [--manipulator 1 2 4 8:0.00025]
+    python benchmarks/convergence_frames.py [--spin-up 1 2 4 8] [--manipulator 1 2 4 8]
         [--exudyn 4] [--exudyn-configs 24:2500 32:3000 ...] [--repeats 3]
 
 Each case runs in a fresh process (empty compilation cache) with the example's default
@@ -11,7 +11,8 @@ against the Exudyn reference: the peak error and the RMSE over the whole run (sp
 tip_transverse over 0-20 s, manipulator tip_magnitude over 0-3 s), both in % of the
 reference peak, and the whole job, the first simulate call (compile included) and a
 second, warm call in the same process. `--manipulator K:DT` runs K frames with the step DT
-[s] instead of the example's (8 frames fail Newton just after the impulsive start at 1 ms).
+[s] instead of the example's (8 frames on 8 elements repeat a few steps at half the step
+just after the impulsive start at 1 ms: `GeneralizedAlpha(halve_failed_steps=True)`).
 
 `--exudyn K`: the manipulator on K frames in process against Exudyn's geometrically exact
 beam (benchmarks/exudyn_models.py, its settings printed), both in one fresh process, each
@@ -214,7 +215,7 @@ def main():
         "--spin-up", nargs="*", type=_case, default=[(1, None), (2, None), (4, None), (8, None)]
     )
     p.add_argument(
-        "--manipulator", nargs="*", type=_case, default=[(1, None), (2, None), (4, None)]
+        "--manipulator", nargs="*", type=_case, default=[(1, None), (2, None), (4, None), (8, None)]
     )
     p.add_argument("--exudyn", type=int, default=0, metavar="K")
     p.add_argument(

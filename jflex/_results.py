@@ -26,9 +26,10 @@ class RESULTS(eqx.Enumeration):
         "`stiffening_limit`): its answer is no longer valid."
     )
     newton_failed = (
-        "The Newton iteration of a generalized-alpha step did not converge: the step is "
-        "too large for the motion (reduce `dt` or use adaptive=True), or the constraints "
-        "are singular (a lock-up or dead-point of the mechanism)."
+        "The Newton iteration of a generalized-alpha step did not converge (with "
+        "`halve_failed_steps`, also at the step halved down to `dt_min`): the motion is too "
+        "fast for the step (reduce `dt` or use adaptive=True), or the constraints are "
+        "singular (a lock-up or dead-point of the mechanism)."
     )
     internal_error = "The integrator failed for another reason."
 

@@ -71,6 +71,15 @@ class Solution(eqx.Module):
                 detail += model.body(names[worst]).deformation_advice()
             else:
                 detail += model.body(names[worst]).stiffening_advice()
+        rejected = int(self.stats.get("num_rejected_steps", 0))
+        if code == RESULTS.newton_failed._value and rejected > 1:
+            detail = f" {rejected} failed steps were repeated at half their size before."
+        elif code == RESULTS.max_steps_reached._value and rejected:
+            detail = (
+                f" {rejected} steps were rejected and repeated at a smaller step (a "
+                "fixed-step generalized-alpha run's loop holds its own steps and a quarter "
+                "more: a smaller `dt` or adaptive=True takes fewer)."
+            )
         return f"simulation failed at t = {float(self.t_end):.4g} s: {msg}{detail}"
 
     def marker_position(self, marker: str, frame: str | None = None) -> Float[Array, "T 3"]:

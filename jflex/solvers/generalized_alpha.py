@@ -73,7 +73,14 @@ class GeneralizedAlpha(AbstractIntegrator):
       Derivatives are those of the steps taken (the step control is not differentiated;
       central differences, which also move the steps, differ at the level of the local
       error).
-    - `dt_min`, `dt_max`: bounds of the adaptive step [s].
+    - `dt_min`, `dt_max`: bounds of the adaptive step [s]; `dt_min` also bounds the
+      halved fixed steps.
+    - `halve_failed_steps`: fixed steps: a step whose Newton fails is repeated at half
+      the step (again, down to `dt_min`), and the step doubles back toward `dt` after
+      `recovery_steps` accepted steps at the reduced step (Exudyn's default `adaptiveStep`,
+      with its factors 0.5 and 2 and its 10 steps). A run without failures takes exactly
+      the steps of `dt`. The loop has room for the run's own steps and a quarter more
+      (`step_budget`).
     - `newton_rtol`, `newton_atol`, `newton_max_steps`: Newton stops when its correction
       of (q_ddot, lambda) is below `newton_atol + newton_rtol |x|` (the residual itself has
       an h-dependent round-off floor through the 1/(beta h^2) scaling, so it is not tested).
@@ -114,6 +121,8 @@ class GeneralizedAlpha(AbstractIntegrator):
     atol: float = eqx.field(default=1e-7, converter=_array)
     dt_min: float = eqx.field(default=1e-9, converter=_array)
     dt_max: float = eqx.field(default=float("inf"), converter=_array)
+    halve_failed_steps: bool = eqx.field(static=True, default=True)
+    recovery_steps: int = eqx.field(static=True, default=10)
     newton_rtol: float = eqx.field(default=1e-8, converter=_array)
     newton_atol: float = eqx.field(default=1e-8, converter=_array)
     newton_max_steps: int = eqx.field(static=True, default=25)
@@ -134,6 +143,8 @@ class GeneralizedAlpha(AbstractIntegrator):
         lo, hi = _values(self.dt_min), _values(self.dt_max)
         if lo is not None and hi is not None and not np.all(hi >= lo):
             raise ValueError(f"GeneralizedAlpha: dt_max = {hi[0]:g} must be >= dt_min = {lo[0]:g}")
+        check_bool(self, "halve_failed_steps")
+        check_int(self, "recovery_steps")
         check_real(self, "newton_rtol", strict=False)
         check_real(self, "newton_atol")
         check_int(self, "newton_max_steps")
@@ -175,14 +186,16 @@ class GeneralizedAlpha(AbstractIntegrator):
 
     def step_budget(self, t0, t1, ts, jumps, open_tree, max_steps) -> int:
         """The whole run's loop size: `max_steps`, or, with fixed steps known before the
-        run, its own step count (+ 2 for round-off in the replay) rounded up to one of 8
-        sizes per octave (at most 1/8 more) when that is smaller: nearby step sizes and
-        end times share a compilation."""
+        run, its own step count (+ 2 for round-off in the replay; with
+        `halve_failed_steps`, + a quarter and at least 64 for repeated and halved steps)
+        rounded up to one of 8 sizes per octave (at most 1/8 more) when that is smaller:
+        nearby step sizes and end times share a compilation."""
         known = fixed_step_iterations(self, t0, t1, ts, jumps, open_tree)
         if known is None:
             return max_steps
-        q = 1 << max(0, (known + 2).bit_length() - 4)
-        return min(max_steps, -(-(known + 2) // q) * q)
+        size = known + 2 + (max(64, known // 4) if self.halve_failed_steps else 0)
+        q = 1 << max(0, size.bit_length() - 4)
+        return min(max_steps, -(-size // q) * q)
 
     def memory(self, n, m, max_steps, mode="reverse"):
         """The reverse-mode checkpoints of the loop (`memory_bytes`); none in forward mode."""
@@ -568,6 +581,7 @@ def integrate(
         evals=izero,
         init=jnp.asarray(True),
         age=izero,  # steps solved with the current iteration matrix
+        calm=izero,  # fixed steps: steps accepted since the step was last halved or doubled
         pending=pending0,
     )
 
@@ -625,10 +639,22 @@ def integrate(
             h_next = jnp.clip(h_next, method.dt_min, method.dt_max)
             collapsed = (~accept) & (h_eff * factor < method.dt_min)
             failed_code = RESULTS.step_size_collapsed._value
+            calm = c["calm"]
         else:
             accept = ok
-            h_next = h
+            h_next, calm = h, c["calm"]
             collapsed = ~ok
+            if method.halve_failed_steps:
+                # a failed step is repeated at half its size (not a failure of the model:
+                # a NaN at Newton's start, nor of the h = 0 solve); after recovery_steps
+                # accepted steps at a reduced step, the step doubles back toward dt
+                half = 0.5 * h_eff
+                retry = ~ok & ~pd["non_finite"] & ~init & (half >= method.dt_min)
+                calm = jnp.where(accept & ~init, calm + 1, jnp.where(retry, 0, calm))
+                grow = accept & (h < method.dt) & (calm >= method.recovery_steps)
+                h_next = jnp.where(retry, half, jnp.where(grow, jnp.minimum(2.0 * h, method.dt), h))
+                calm = jnp.where(grow, 0, calm)
+                collapsed = ~ok & ~retry
             failed_code = RESULTS.newton_failed._value
         accept = accept & valid
         collapsed = collapsed & valid
@@ -689,6 +715,7 @@ def integrate(
             accepted=c["accepted"] + (accept & ~init).astype(izero.dtype),
             rejected=c["rejected"] + (valid & ~accept).astype(izero.dtype),
             age=age,
+            calm=jnp.where(valid, calm, c["calm"]),
         )
         return new, jnp.where(reuse, pd["Jinv"], jnp.nan)
 

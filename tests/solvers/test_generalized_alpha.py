@@ -89,13 +89,41 @@ def test_adaptive_steps_meet_the_tolerance(model, y0, reference):
 
 def test_newton_failure_is_reported_with_time(model, y0):
     """A step of 0.3 s is far too large for this motion: Newton fails; throw=False gives
-    the code, throw=True the message with the time."""
-    sol = jflex.simulate(
-        model, T1, y0=y0, ts=TS, solver=GA(dt=0.3, newton_max_steps=3), throw=False
-    )
-    assert sol.result == jflex.RESULTS.newton_failed._value or not sol.ok
+    the code, throw=True the message with the time. Halving the failed steps, the run needs
+    far more steps than its loop holds (its own 2 steps and 64 more), and says so."""
+    solver = GA(dt=0.3, newton_max_steps=3, halve_failed_steps=False)
+    sol = jflex.simulate(model, T1, y0=y0, ts=TS, solver=solver, throw=False)
+    assert int(sol.result) == jflex.RESULTS.newton_failed._value
     with pytest.raises(jflex.SimulationError, match="failed at t = 0 s"):
+        jflex.simulate(model, T1, y0=y0, ts=TS, solver=solver)
+    with pytest.raises(jflex.SimulationError, match="maximum number .* were rejected and rep"):
         jflex.simulate(model, T1, y0=y0, ts=TS, solver=GA(dt=0.3, newton_max_steps=3))
+
+
+def test_failed_fixed_steps_are_halved_and_keep_second_order_accuracy(model, y0, reference):
+    """At 50 ms with at most 6 Newton iterations, the step to 0.15 s fails; halving the
+    failed steps (and doubling back after 10 accepted ones) the run finishes, and its
+    error is that of second order at the steps it took: below C dt^2, where C = err / h^2
+    at h = 4 ms and 2 ms (whose ratio, 4.0, shows second order). A run whose Newton never
+    fails takes exactly the steps of dt, bit for bit the run without halving."""
+    tight = dict(dt=0.05, newton_max_steps=6)
+    failed = jflex.simulate(
+        model, T1, y0=y0, ts=TS, solver=GA(halve_failed_steps=False, **tight), throw=False
+    )
+    assert int(failed.result) == jflex.RESULTS.newton_failed._value
+    assert float(failed.t_end) == pytest.approx(0.1)
+    halved = _run(model, y0, **tight)
+    assert int(halved.stats["num_rejected_steps"]) >= 1
+    assert int(halved.stats["num_accepted_steps"]) > round(T1 / 0.05)
+    err = lambda sol: float(jnp.max(jnp.abs(sol.q[-1] - reference.q[-1])))
+    e4, e2 = err(_run(model, y0, dt=4e-3)), err(_run(model, y0, dt=2e-3))
+    assert 3.5 < e4 / e2 < 4.5
+    assert err(halved) < (e4 / 4e-3**2) * 0.05**2
+    on = _run(model, y0, dt=4e-3)
+    off = _run(model, y0, dt=4e-3, halve_failed_steps=False)
+    assert int(on.stats["num_rejected_steps"]) == 0
+    np.testing.assert_array_equal(np.asarray(on.q), np.asarray(off.q))
+    assert {k: int(v) for k, v in on.stats.items()} == {k: int(v) for k, v in off.stats.items()}
 
 
 def test_gradient_through_generalized_alpha_matches_finite_differences(model, y0):
@@ -309,16 +337,17 @@ def test_fixed_step_count_is_the_loops_iteration_count(case):
 
 
 def test_nearby_step_sizes_and_end_times_share_a_compilation():
-    """The loop size a fixed-step run takes (its step count + 2, rounded up to one of 8
-    sizes per octave) is static: runs whose counts round to the same size reuse one
-    compiled program; a count in another size compiles anew."""
+    """The loop size a fixed-step run takes (its step count + 2, + 64 for halved steps,
+    rounded up to one of 8 sizes per octave) is static: runs whose counts round to the
+    same size reuse one compiled program; a count in another size compiles anew."""
     import importlib
 
     compiled = importlib.import_module("jflex.solvers.generalized_alpha")._integrate_jit._cached
     model = jflex.examples.spin_up_beam(n_elements=1)
-    jflex.simulate(model, 0.7, n_save=3, solver=GA(dt=0.03))  # 25 iterations + 2 -> 28
+    # iterations + 2 + 64 for halved steps, rounded up
+    jflex.simulate(model, 0.7, n_save=3, solver=GA(dt=0.03))  # 25 + 66 -> 96
     n = compiled._cache_size()
-    jflex.simulate(model, 0.69, n_save=3, solver=GA(dt=0.031))  # 25 + 2 -> 28
+    jflex.simulate(model, 0.69, n_save=3, solver=GA(dt=0.031))  # 24 + 66 -> 96
     assert compiled._cache_size() == n
-    jflex.simulate(model, 1.4, n_save=3, solver=GA(dt=0.03))  # 49 + 2 -> 52
+    jflex.simulate(model, 1.4, n_save=3, solver=GA(dt=0.03))  # 49 + 66 -> 120
     assert compiled._cache_size() == n + 1
