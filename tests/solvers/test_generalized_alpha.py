@@ -126,21 +126,30 @@ def test_failed_fixed_steps_are_halved_and_keep_second_order_accuracy(model, y0,
     assert {k: int(v) for k, v in on.stats.items()} == {k: int(v) for k, v in off.stats.items()}
 
 
-def test_gradient_through_generalized_alpha_matches_finite_differences(model, y0):
+@pytest.mark.parametrize("halved", [False, True], ids=["steps of dt", "halved steps"])
+def test_gradient_through_generalized_alpha_matches_finite_differences(model, y0, halved):
     """d(crank angle at t1)/d(coupler mass) by reverse mode through the checkpointed time
     loop (implicit-function-theorem derivative of each Newton solve) against central
     differences of the same discrete map (eps 1e-5: truncation ~1e-10, Newton error
-    ~1e-8 / 1e-5 = 1e-3 of nothing: relative error observed 1e-8)."""
-    solver = GA(rho_inf=0.8, dt=1e-2)
+    ~1e-8 / 1e-5 = 1e-3 of nothing: relative error observed 1e-8). With halved steps (50 ms
+    and at most 6 Newton iterations, whose failed steps are repeated at half the step),
+    the derivative is that of the steps taken, which the +-eps runs also take; Newton
+    stops there after fewer, slower-contracting iterations, and its stopping error over
+    eps leaves 1e-5 (observed 1.8e-6)."""
+    solver = GA(dt=0.05, newton_max_steps=6) if halved else GA(rho_inf=0.8, dt=1e-2)
 
-    def crank_angle(scale):
+    def run(scale):
         m = eqx.tree_at(lambda m: m.bodies[2].mass, model, model.bodies[2].mass * scale)
-        return jflex.simulate(m, 0.3, y0=y0, ts=np.array([0.0, 0.3]), solver=solver).q[-1, 0]
+        return jflex.simulate(m, 0.3, y0=y0, ts=np.array([0.0, 0.3]), solver=solver)
 
+    crank_angle = lambda scale: run(scale).q[-1, 0]
     g = jax.grad(crank_angle)(1.0)
     eps = 1e-5
     fd = (crank_angle(1.0 + eps) - crank_angle(1.0 - eps)) / (2 * eps)
-    assert abs(float(g - fd)) < 1e-6 * abs(float(fd)), (g, fd)
+    assert abs(float(g - fd)) < (1e-5 if halved else 1e-6) * abs(float(fd)), (g, fd)
+    rejected = {int(run(s).stats["num_rejected_steps"]) for s in (1.0 - eps, 1.0, 1.0 + eps)}
+    assert (min(rejected) >= 1) if halved else rejected == {0}
+    assert len(rejected) == 1
 
 
 def test_adaptive_step_gradients_are_those_of_the_steps_taken():
