@@ -11,9 +11,11 @@ FFR beam honestly reaches, measured with 1, 2 and 4 elements (all agree with eac
 
 import numpy as np
 import pytest
+from helpers import run_bound_jit
 from scipy.optimize import brentq
 
 import jflex
+from jflex._results import result_message
 
 pytestmark = pytest.mark.slow
 
@@ -24,13 +26,23 @@ COLS = ("tip_y_b", "tip_z_b", "tip_x_b_shortening", "tip_magnitude")
 SOLVER = jflex.solvers.GeneralizedAlpha(dt=1e-3)
 
 
-def _run(n_elements, t1=3.0, **params):
+def _run(n_elements, t1=3.0, run_bound=False, **params):
+    """The example's outputs over 0-t1 from its static equilibrium. `run_bound`: compiled
+    at XLA's default (`run_bound_jit`): the 3000 steps of several frames then take half
+    the time they take at the suite's -O0 (4 frames: 66 -> 32 s, compile included); one
+    frame's run is short, and its compile at XLA's default costs more than that saves."""
     ex = jflex.examples.get_example("spatial-manipulator")
     model = ex.build(n_elements=n_elements, **params)
     y0 = ex.initial_state(model)
     ts = np.linspace(0.0, t1, int(round(t1 * 1000)) + 1)
-    sol = jflex.simulate(model, t1, ts=ts, y0=y0, solver=SOLVER)
-    return {k: np.asarray(v) for k, v in ex.outputs(sol).items()}
+
+    def outputs():
+        sol = jflex.simulate(model, t1, ts=ts, y0=y0, solver=SOLVER, throw=False)
+        return sol.result, ex.outputs(sol)
+
+    result, out = (run_bound_jit(outputs) if run_bound else outputs)()
+    assert int(result) == 0, result_message(result)
+    return {k: np.asarray(v) for k, v in out.items()}
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +93,7 @@ def test_several_frames_converge_to_the_exact_beam(runs, reference):
     and +4.4 %, +0.9 %, +0.2 % peak for k = 1, 2, 4)."""
     ref = reference("spatial_manipulator.csv")["tip_magnitude"]
     peak = ref.max()
-    out = {1: runs[2], 2: _run(2, frames=2), 4: _run(4, frames=4)}
+    out = {1: runs[2], 2: _run(2, frames=2, run_bound=True), 4: _run(4, frames=4, run_bound=True)}
     rmse = {k: _rmse(o["tip_magnitude"], ref) / peak for k, o in out.items()}
     assert rmse[1] > rmse[2] > rmse[4], rmse
     assert rmse[4] < 0.02
