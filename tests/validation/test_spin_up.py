@@ -11,21 +11,33 @@ trajectory below.
 
 import numpy as np
 import pytest
+from helpers import run_bound_jit
 
 import jflex
+from jflex._results import result_message
 from jflex.runner.settings import example_step, make_solver
 
 pytestmark = pytest.mark.slow
 
 
-def _run(example, solver=None, **params):
-    """The example's outputs over 0-20 s with `solver` (default: the example's own)."""
+def _run(example, solver=None, run_bound=False, **params):
+    """The example's outputs over 0-20 s with `solver` (default: the example's own).
+    `run_bound`: compiled at XLA's default (`run_bound_jit`) instead of the suite's -O0,
+    for the runs whose steps cost more than their compile (measured, compile included:
+    50 elements 44.7 -> 15.6 s, Kvaerno5 on 5 elements 81.2 -> 46.1 s)."""
     ex = jflex.examples.get_example(example)
     if solver is None:
         solver = make_solver(ex.solver, step=example_step(ex, ex.solver))
     model = ex.build(**params)
-    sol = jflex.simulate(model, 20.0, ts=np.linspace(0.0, 20.0, 2001), solver=solver)
-    return {k: np.asarray(v) for k, v in ex.outputs(sol).items()}
+
+    def outputs():
+        ts = np.linspace(0.0, 20.0, 2001)
+        sol = jflex.simulate(model, 20.0, ts=ts, solver=solver, throw=not run_bound)
+        return sol.result, ex.outputs(sol)
+
+    result, out = (run_bound_jit(outputs) if run_bound else outputs)()
+    assert int(result) == 0, result_message(result)
+    return {k: np.asarray(v) for k, v in out.items()}
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +94,7 @@ def test_trajectories_unchanged_by_structured_body_terms():
     tolerance (rtol 1e-6 of ~0.57 m). 1e-7 m bounds it. (One element count: the others ran
     the same code and cost a Kvaerno5 compilation and run each.)"""
     idx = [200, 500, 676, 1000, 1500, 2000]
-    out = _run("spin-up", jflex.solvers.Implicit(), n_elements=5)
+    out = _run("spin-up", jflex.solvers.Implicit(), run_bound=True, n_elements=5)
     np.testing.assert_allclose(out["tip_transverse"][idx], BEFORE_STRUCTURED, rtol=0, atol=1e-7)
 
 
@@ -133,8 +145,8 @@ def test_fifty_elements_reduced_to_six_modes(reference):
     50-element beam: peak within 0.5 % (issue 20's goal; measured 0.008 %, asserted
     0.05 %), RMSE over 0-20 s below 0.05 % of the peak (measured 0.012 %). The reduced body has no axial mode, so its axial tip motion lacks the
     centrifugal stretch (measured 0.5 % more shortening): within 2 %."""
-    nodal = _run("spin-up", n_elements=50)
-    reduced = _run("spin-up", n_elements=50, modes=6)
+    nodal = _run("spin-up", run_bound=True, n_elements=50)
+    reduced = _run("spin-up", run_bound=True, n_elements=50, modes=6)
     peak, peak_r = nodal["tip_transverse"].min(), reduced["tip_transverse"].min()
     assert abs(peak_r - peak) < 5e-4 * abs(peak)
     rmse = np.sqrt(np.mean((reduced["tip_transverse"] - nodal["tip_transverse"]) ** 2))
