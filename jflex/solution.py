@@ -18,7 +18,8 @@ class Solution(eqx.Module):
     **Fields:** `ts` (T,) [s]; `q`, `qd` (T, n) generalized coordinates and rates; `result`
     a :class:`jflex.RESULTS` code (int); `t_end` time reached [s]; `stats` solver counters
     (steps, accepted, rejected; generalized-alpha also counts its residual evaluations,
-    ``num_residual_evaluations``); `q_end`, `qd_end` the state at `t_end` (where a failed
+    ``num_residual_evaluations``, and its fixed steps repeated at half the step,
+    ``num_halved_steps``); `q_end`, `qd_end` the state at `t_end` (where a failed
     run stopped); `model` the simulated model; `limits` the (deformation, stiffening)
     limits it ran with.
     """
@@ -71,14 +72,14 @@ class Solution(eqx.Module):
                 detail += model.body(names[worst]).deformation_advice()
             else:
                 detail += model.body(names[worst]).stiffening_advice()
-        rejected = int(self.stats.get("num_rejected_steps", 0))
-        if code == RESULTS.newton_failed._value and rejected > 1:
-            detail = f" {rejected} failed steps were repeated at half their size before."
-        elif code == RESULTS.max_steps_reached._value and rejected:
+        halved = int(self.stats.get("num_halved_steps", 0))
+        if code == RESULTS.newton_failed._value and halved:
+            detail = f" {halved} failed steps were repeated at half their size before."
+        elif code == RESULTS.max_steps_reached._value and halved:
             detail = (
-                f" {rejected} steps were rejected and repeated at a smaller step (a "
-                "fixed-step generalized-alpha run's loop holds its own steps and a quarter "
-                "more: a smaller `dt` or adaptive=True takes fewer)."
+                f" {halved} failed steps were repeated at half their size (a fixed-step "
+                "generalized-alpha run's loop holds its own steps and a quarter more: a "
+                "smaller `dt` or adaptive=True takes fewer)."
             )
         return f"simulation failed at t = {float(self.t_end):.4g} s: {msg}{detail}"
 

@@ -32,7 +32,7 @@ def _failure_message(name: str, formulation: str = "nonlinear") -> str:
         limits=(0.1, 0.05),
         q_end=q,
         qd_end=q,
-        stats={"num_rejected_steps": 0},
+        stats={"num_halved_steps": 0},
     )
     return Solution.failure_message(sol)
 

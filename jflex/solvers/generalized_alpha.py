@@ -582,6 +582,7 @@ def integrate(
         init=jnp.asarray(True),
         age=izero,  # steps solved with the current iteration matrix
         calm=izero,  # fixed steps: steps accepted since the step was last halved or doubled
+        halved=izero,  # fixed steps: failed steps repeated at half the step
         pending=pending0,
     )
 
@@ -625,6 +626,7 @@ def integrate(
         q, qd, a = _kinematics(method, x[:n], c["state"], h_eff)
         qdd, lam = x[:n], x[n:]
         a = jnp.where(init, qdd, a)
+        calm, retry = c["calm"], jnp.asarray(False)
         if method.adaptive:
             # the step control is not differentiated: the derivative is that of the steps
             # taken (the sqrt at a zero error, e.g. the h = 0 solve, would make it NaN)
@@ -639,10 +641,9 @@ def integrate(
             h_next = jnp.clip(h_next, method.dt_min, method.dt_max)
             collapsed = (~accept) & (h_eff * factor < method.dt_min)
             failed_code = RESULTS.step_size_collapsed._value
-            calm = c["calm"]
         else:
             accept = ok
-            h_next, calm = h, c["calm"]
+            h_next = h
             collapsed = ~ok
             if method.halve_failed_steps:
                 # a failed step is repeated at half its size (not a failure of the model:
@@ -716,6 +717,7 @@ def integrate(
             rejected=c["rejected"] + (valid & ~accept).astype(izero.dtype),
             age=age,
             calm=jnp.where(valid, calm, c["calm"]),
+            halved=c["halved"] + (valid & retry).astype(izero.dtype),
         )
         return new, jnp.where(reuse, pd["Jinv"], jnp.nan)
 
@@ -762,5 +764,6 @@ def integrate(
         "num_accepted_steps": out["accepted"],
         "num_rejected_steps": out["rejected"],
         "num_residual_evaluations": out["evals"],
+        "num_halved_steps": out["halved"],
     }
     return ys, jnp.concatenate([q, qd]), result, out["t"], stats

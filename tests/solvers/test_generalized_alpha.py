@@ -96,7 +96,7 @@ def test_newton_failure_is_reported_with_time(model, y0):
     assert int(sol.result) == jflex.RESULTS.newton_failed._value
     with pytest.raises(jflex.SimulationError, match="failed at t = 0 s"):
         jflex.simulate(model, T1, y0=y0, ts=TS, solver=solver)
-    with pytest.raises(jflex.SimulationError, match="maximum number .* were rejected and rep"):
+    with pytest.raises(jflex.SimulationError, match="maximum number .* repeated at half"):
         jflex.simulate(model, T1, y0=y0, ts=TS, solver=GA(dt=0.3, newton_max_steps=3))
 
 
@@ -113,7 +113,8 @@ def test_failed_fixed_steps_are_halved_and_keep_second_order_accuracy(model, y0,
     assert int(failed.result) == jflex.RESULTS.newton_failed._value
     assert float(failed.t_end) == pytest.approx(0.1)
     halved = _run(model, y0, **tight)
-    assert int(halved.stats["num_rejected_steps"]) >= 1
+    assert int(halved.stats["num_halved_steps"]) >= 1
+    assert halved.stats["num_halved_steps"] == halved.stats["num_rejected_steps"]
     assert int(halved.stats["num_accepted_steps"]) > round(T1 / 0.05)
     err = lambda sol: float(jnp.max(jnp.abs(sol.q[-1] - reference.q[-1])))
     e4, e2 = err(_run(model, y0, dt=4e-3)), err(_run(model, y0, dt=2e-3))
