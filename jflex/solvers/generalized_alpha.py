@@ -92,8 +92,12 @@ class GeneralizedAlpha(AbstractIntegrator):
     - `newton_matrix`: how Newton's iteration matrix is built: "dense" (one residual
       evaluation per column), "grouped" (columns grouped by the model's coupling
       structure, :mod:`jflex.solvers.sparsity`: about 18 evaluations plus the border,
-      whatever the element count) or "auto" (default: grouped where that saves half the
-      evaluations or more, e.g. a cantilever of 6 elements or more).
+      whatever the element count), "batched" (all columns from one vmapped evaluation of
+      the residual at the N displaced points: the same evaluations at a fraction of the
+      cost, for a second copy of the residual in the compiled loop) or "auto" (default:
+      grouped where that saves half the evaluations or more, e.g. a cantilever of 6
+      elements or more; otherwise batched for a model with a beam on several floating
+      frames, whose matrix is rebuilt in most steps; otherwise dense).
     - `extrapolate`: start Newton from (q_ddot, lambda) extrapolated linearly from the last
       two steps (True) or from the last step's.
     - `derivative_solve`: how reverse mode solves with the transposed Jacobian at each
@@ -152,7 +156,7 @@ class GeneralizedAlpha(AbstractIntegrator):
         check_choice(self, "derivative_solve", ("refined", "exact"))
         check_int(self, "checkpoints", none=True)
         check_bool(self, "extrapolate")
-        check_choice(self, "newton_matrix", ("auto", "dense", "grouped"))
+        check_choice(self, "newton_matrix", ("auto", "dense", "grouped", "batched"))
 
     @property
     def method(self) -> str:
@@ -334,7 +338,14 @@ def _residual(x, p, method: GeneralizedAlpha):
     return jnp.concatenate([r1 + vjp(lam)[0], rows])
 
 
-def _newton(x0, J0inv, p, method, active=True, coloring=None):
+def _inner_frames(model) -> bool:
+    """Whether a body of `model` carries floating frames inside it (a beam on several
+    frames): the pieces' large rotations change Newton's matrix from step to step, so it
+    is rebuilt in most steps (benchmarks/RESULTS.md), which the batched build makes cheap."""
+    return any(b.frame_nodes() for b in model.bodies)
+
+
+def _newton(x0, J0inv, p, method, active=True, coloring=None, batched=False):
     """:func:`jflex.solvers.newton.newton` on the step residual ``_residual(., p, method)``
     with the method's tolerances. Returns (x, Jinv, converged, residual evaluations,
     non-finite start)."""
@@ -347,6 +358,7 @@ def _newton(x0, J0inv, p, method, active=True, coloring=None):
         max_steps=method.newton_max_steps,
         active=active,
         coloring=coloring,
+        batched=batched,
     )
 
 
@@ -536,8 +548,11 @@ def integrate(
     rate_jumps = jnp.asarray(model.rate_jump_times(), dtype=y0.dtype)
     groups = (
         None
-        if method.newton_matrix == "dense"
+        if method.newton_matrix in ("dense", "batched")
         else sparsity.coloring(model, force=method.newton_matrix == "grouped")
+    )
+    batched = method.newton_matrix == "batched" or (
+        method.newton_matrix == "auto" and groups is None and _inner_frames(model)
     )
 
     q0, qd0 = y0[:n], y0[n:]
@@ -602,7 +617,7 @@ def integrate(
         x0 = x_n + h_eff * c["x_rate"]
         p = _no_grad((model, c["state"], h_eff, t1))
         x, J_new, ok, evals, bad = _newton(
-            *_no_grad((x0, Jinv)), p, _no_grad(method), active, groups
+            *_no_grad((x0, Jinv)), p, _no_grad(method), active, groups, batched
         )
         built = ~jnp.all(J_new == Jinv)  # Newton built a new matrix
         return dict(

@@ -3,7 +3,9 @@ column (or one group of columns) per residual evaluation: the solver of every im
 step of :mod:`jflex.solvers.generalized_alpha` and of :func:`jflex.static_equilibrium`.
 
 The compiled loop holds one copy of the residual, whatever N, which keeps compile time
-small; Newton itself runs on values (no gradients): callers differentiate the root by the
+small; where the matrix is rebuilt in most steps, a batched build (all columns from one
+vmapped evaluation) adds a second copy and costs a fraction of N separate evaluations.
+Newton itself runs on values (no gradients): callers differentiate the root by the
 implicit-function theorem."""
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ def newton(
     active=True,
     coloring: sparsity.Coloring | None = None,
     stop_by_rate: bool = True,
+    batched: bool = False,
 ):
     """Solve F(x) = 0 from x0 by Newton with the iteration matrix J0inv reused
     while it contracts well (refreshed otherwise). Returns (x, Jinv, converged,
@@ -57,7 +60,22 @@ def newton(
     rate), or after `max_steps` updates. A correction from a reused matrix that is not
     smaller than the one before is not taken: the matrix is rebuilt at the iterate.
     J0inv full of NaN: build the matrix first. `coloring`: build it from grouped
-    differences (:mod:`jflex.solvers.sparsity`) instead of one column per evaluation."""
+    differences (:mod:`jflex.solvers.sparsity`) instead of one column per evaluation.
+    `batched` (without `coloring`): build all N columns in one iteration, from the residual
+    vmapped over the N displaced points (a second, vmapped copy of the residual in the
+    program; the same N + 1 evaluations, the same iterates, at a fraction of the cost of N
+    separate ones where the residual is many small operations)."""
+    if batched and coloring is None:
+        return _newton_batched(
+            F,
+            x0,
+            J0inv,
+            atol=atol,
+            rtol=rtol,
+            max_steps=max_steps,
+            active=active,
+            stop_by_rate=stop_by_rate,
+        )
     N = x0.shape[0]
     eye = jnp.eye(N, dtype=x0.dtype)
     n_build = N if coloring is None else coloring.n_colors
@@ -122,6 +140,64 @@ def newton(
         J=jnp.zeros((N, N), dtype=x0.dtype),
         F0=jnp.zeros(N, dtype=x0.dtype),
         col=jnp.asarray(-1),
+        k=jnp.asarray(0),
+        evals=jnp.asarray(0),
+        size_prev=jnp.asarray(jnp.inf, dtype=x0.dtype),
+        done=~jnp.asarray(active),
+        refresh=~jnp.all(jnp.isfinite(J0inv)),
+        bad_start=jnp.asarray(False),
+    )
+    out = jax.lax.while_loop(cond, body, init)
+    x = out["x"]
+    ok = out["done"] & jnp.all(jnp.isfinite(x))
+    return x, out["Jinv"], ok, out["evals"], out["bad_start"] & ~ok
+
+
+def _newton_batched(F, x0, J0inv, *, atol, rtol, max_steps, active, stop_by_rate):
+    """:func:`newton` with the matrix built in one iteration from the vmapped residual.
+    Every iteration evaluates F at the iterate and takes a Newton update; where the matrix
+    is to be refreshed, it is first rebuilt at the iterate (N more evaluations, counted).
+    The tests of convergence, divergence and refresh are :func:`newton`'s."""
+    N = x0.shape[0]
+
+    def cond(c):
+        return (~c["done"]) & (c["k"] < max_steps)
+
+    def body(c):
+        x, fresh = c["x"], c["refresh"]
+        Fx = F(x)
+
+        def build(s):
+            # a loop of at most one pass, not a lax.cond: under jax.vmap a cond would build
+            # the matrix of every member at every iteration
+            steps = fd_steps(x)
+            Fs = jax.vmap(F)(x[None, :] + jnp.diag(steps))
+            return jnp.linalg.inv(((Fs - Fx[None, :]) / steps[:, None]).T), jnp.asarray(False)
+
+        Jinv = jax.lax.while_loop(lambda s: s[1], build, (c["Jinv"], fresh))[0]
+        dx = Jinv @ Fx
+        x_new = x - dx
+        size = jnp.max(jnp.abs(dx) / (atol + rtol * jnp.abs(x_new)))
+        size_prev = jnp.where(fresh, jnp.inf, c["size_prev"])
+        rate = size / size_prev
+        left = size * rate / jnp.where(rate < 1.0, 1.0 - rate, 1.0)
+        by_rate = stop_by_rate & jnp.isfinite(size_prev) & (rate < 1.0) & (left < 1.0)
+        diverging = ~fresh & ~(size < size_prev)
+        done = ~diverging & ((size < 1.0) | by_rate | ~jnp.isfinite(size))
+        return dict(
+            x=jnp.where(diverging, x, x_new),
+            Jinv=Jinv,
+            k=c["k"] + 1,
+            evals=c["evals"] + 1 + jnp.where(fresh, N, 0),
+            size_prev=size,
+            done=done,
+            refresh=((size > 0.25 * size_prev) | diverging) & ~done,
+            bad_start=jnp.where(c["evals"] == 0, ~jnp.all(jnp.isfinite(Fx)), c["bad_start"]),
+        )
+
+    init = dict(
+        x=x0,
+        Jinv=J0inv,
         k=jnp.asarray(0),
         evals=jnp.asarray(0),
         size_prev=jnp.asarray(jnp.inf, dtype=x0.dtype),

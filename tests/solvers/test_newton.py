@@ -1,0 +1,89 @@
+"""Newton with a reused iteration matrix (jflex.solvers.newton): the batched build (all
+columns from one vmapped residual evaluation) takes the iterates, evaluations and updates
+of the column-by-column build, alone and under jax.vmap, and a generalized-alpha run on a
+beam carried by several frames is the same with either."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jflex
+from jflex.solvers import generalized_alpha as ga
+from jflex.solvers import newton
+
+_N = 6
+
+
+def _problem(b):
+    """A nonlinear system with a known structure: A x + 0.5 x^3 = b, A symmetric positive
+    definite (diagonally dominant), so Newton converges from 0 for moderate b."""
+    rng = np.random.default_rng(3)
+    R = rng.normal(size=(_N, _N))
+    A = jnp.asarray(R @ R.T / _N + 2.0 * np.eye(_N))
+    return lambda x: A @ x + 0.5 * x**3 - b
+
+
+def _solve(b, batched, J0inv=None):
+    F = _problem(b)
+    x0 = jnp.zeros(_N)
+    J0inv = jnp.full((_N, _N), jnp.nan) if J0inv is None else J0inv
+    return newton.newton(F, x0, J0inv, atol=1e-12, rtol=1e-12, max_steps=40, batched=batched)
+
+
+def test_batched_build_takes_the_column_builds_iterates():
+    """From no matrix (NaN) and from a stale one (the inverse at b = 0, refreshed once it
+    contracts slowly): the same root to round-off, the same evaluation count (N + 1 per
+    build, one per update), the same outcome; and the root solves the system."""
+    b = jnp.linspace(-3.0, 4.0, _N)
+    stale = jnp.linalg.inv(jax.jacfwd(_problem(0.0 * b))(jnp.zeros(_N)))
+    for J0inv in (None, stale):
+        col = jax.jit(lambda b: _solve(b, False, J0inv))(b)
+        bat = jax.jit(lambda b: _solve(b, True, J0inv))(b)
+        assert bool(col[2]) and bool(bat[2])
+        assert int(bat[3]) == int(col[3])
+        np.testing.assert_allclose(bat[0], col[0], rtol=1e-13, atol=1e-13)
+        assert float(jnp.max(jnp.abs(_problem(b)(bat[0])))) < 1e-10
+        # the returned matrix is the inverse Jacobian at the last build, to the difference
+        # error (steps 1e-5 (1 + |x|), second derivative ~ 3 |x|: ~1e-4 relative)
+        np.testing.assert_allclose(bat[1], col[1], rtol=1e-9, atol=1e-12)
+    # the stale start rebuilt its matrix at least once: more than one evaluation an update,
+    # fewer than from no matrix
+    assert int(col[3]) > 1
+
+
+def test_batched_build_under_vmap_is_each_members_own_solve():
+    """Members that rebuild their matrices at different iterations (a stale start, b of
+    different sizes): each gets its own iterates and counts, as solved alone."""
+    bs = jnp.stack([s * jnp.linspace(-1.0, 1.0, _N) for s in (0.1, 1.0, 3.0, 6.0)])
+    stale = jnp.linalg.inv(jax.jacfwd(_problem(0.0 * bs[0]))(jnp.zeros(_N)))
+    batch = jax.jit(jax.vmap(lambda b: _solve(b, True, stale)))(bs)
+    counts = set()
+    for i, b in enumerate(bs):
+        alone = jax.jit(lambda b: _solve(b, True, stale))(b)
+        np.testing.assert_allclose(batch[0][i], alone[0], rtol=1e-13, atol=1e-13)
+        assert int(batch[3][i]) == int(alone[3])
+        assert bool(batch[2][i])
+        counts.add(int(alone[3]))
+    assert len(counts) > 1  # the members did differ in their rebuilds
+
+
+def test_frames_model_runs_the_batched_build_with_the_dense_runs_steps():
+    """A beam on 2 frames (whose matrix goes stale: `auto` builds it batched) over 0.15 s:
+    the batched and column-by-column runs take the same steps, about the same evaluations
+    (observed equal, 82), and the same trajectory to Newton's tolerance (observed 4e-15 m).
+    The two matrices differ at round-off (4.5e-11 relative at a random state), so the
+    iterates may part where Newton's decisions are marginal: on this coarse beam past
+    0.16 s, where both runs still converge to tolerance but rebuild at different steps."""
+    model = jflex.examples.spin_up_beam(n_elements=2, frames=2, omega_s=6.0, T_s=0.5)
+    assert ga._inner_frames(model)
+    assert not ga._inner_frames(jflex.examples.spin_up_beam(n_elements=2))
+    out = {}
+    for kind in ("dense", "batched"):
+        solver = jflex.solvers.GeneralizedAlpha(dt=1e-2, newton_matrix=kind)
+        out[kind] = jflex.simulate(model, 0.15, solver=solver, n_save=4)
+    d, b = out["dense"], out["batched"]
+    assert int(b.stats["num_steps"]) == int(d.stats["num_steps"]) == 15
+    evals = [int(r.stats["num_residual_evaluations"]) for r in (d, b)]
+    assert abs(evals[1] - evals[0]) <= 0.1 * evals[0], evals
+    scale = float(jnp.max(jnp.abs(d.q)))
+    assert float(jnp.max(jnp.abs(b.q - d.q))) < 1e-8 * scale
