@@ -69,7 +69,7 @@ def main():
     p.add_argument(
         "--newton-matrix",
         default="auto",
-        choices=("auto", "dense", "grouped"),
+        choices=("auto", "dense", "grouped", "batched"),
         help="how Newton's matrix is built (GeneralizedAlpha newton_matrix)",
     )
     p.add_argument("--json", metavar="PATH", help="write the figures to this JSON file")
