@@ -430,8 +430,9 @@ def _implicit(x, Jinv, p, method, mode):
     return _implicit_vjp((p, method), x, Jinv)
 
 
-# the solves of the derivatives: refined until the correction is below _REFINE_RTOL |w|
-# (max norms); the exact matrix after _REFINE_MAX_STEPS corrections without that
+# the solves of the derivatives: refined until the correction, or the error it leaves at
+# the contraction rate of the last two corrections, is below _REFINE_RTOL |w| (max norms);
+# the exact matrix after _REFINE_MAX_STEPS corrections without that
 _REFINE_RTOL = 1e-10
 _REFINE_MAX_STEPS = 12
 _REFINE, _BUILD, _DONE = 0, 1, 2
@@ -445,8 +446,11 @@ def _transposed_solve(apply_JT, P, b, method: GeneralizedAlpha):
     Iterative refinement, w <- w + P (b - J^T w), contracts at Newton's own rate (I - P J^T
     has the spectrum of Newton's iteration matrix I - Jinv J, transposed), which Newton
     keeps below 0.25 by refreshing the matrix (and after `newton_max_age` steps): a few vjps
-    (up to six at 1e-10 on the spin-up beam) instead of the N x N matrix. If the corrections
-    do not fall below `_REFINE_RTOL` |w| within `_REFINE_MAX_STEPS`, or P is missing (NaN),
+    instead of the N x N matrix. The refinement stops once its correction is below
+    `_REFINE_RTOL` |w|, or once the error left after it, estimated from the contraction
+    rate r of the last two corrections as correction r / (1 - r) (for r < 0.5), is: the
+    rate saves the corrections that only confirm a linear contraction. If neither happens
+    within `_REFINE_MAX_STEPS`, or P is missing (NaN),
     or `method.derivative_solve` is "exact", J^T is built column by column (J^T e_k, N
     vjps) and solved. One loop applies the vjp once an iteration (a refinement or a
     column), so the compiled program holds one copy of it. b = 0 gives w = 0 without a
@@ -456,16 +460,23 @@ def _transposed_solve(apply_JT, P, b, method: GeneralizedAlpha):
     zero = ~jnp.any(b != 0)
     P = jnp.where(usable, P, 0.0)
     phase0 = jnp.where(zero, _DONE, jnp.where(usable, _REFINE, _BUILD))
-    carry0 = (P @ b, jnp.zeros((N, N), b.dtype), jnp.asarray(0), phase0, jnp.asarray(0))
+    inf = jnp.asarray(jnp.inf, b.dtype)
+    carry0 = (P @ b, jnp.zeros((N, N), b.dtype), jnp.asarray(0), phase0, jnp.asarray(0), inf)
 
     def body(c):
-        w, A, k, phase, count = c
+        w, A, k, phase, count, prev = c
         build = phase == _BUILD
         Av = apply_JT(jnp.where(build, (jnp.arange(N) == k).astype(b.dtype), w))
         # refinement
         w_ref = w + P @ (b - Av)
         finite = jnp.all(jnp.isfinite(w_ref))
-        small = jnp.max(jnp.abs(w_ref - w)) <= _REFINE_RTOL * jnp.max(jnp.abs(w_ref))
+        # done when the correction, or the error it leaves at the contraction rate of the
+        # last two corrections, is below the tolerance
+        corr = jnp.max(jnp.abs(w_ref - w))
+        tol = _REFINE_RTOL * jnp.max(jnp.abs(w_ref))
+        rate = corr / prev
+        left = corr * rate / jnp.where(rate < 0.5, 1.0 - rate, 1.0)
+        small = (corr <= tol) | (jnp.isfinite(prev) & (rate < 0.5) & (left <= tol))
         give_up = ~finite | (k + 1 >= _REFINE_MAX_STEPS)
         # a column of J^T; after the last one, the solve (a loop of at most one pass, not
         # a lax.cond: under jax.vmap a cond evaluates both branches for every member)
@@ -479,9 +490,9 @@ def _transposed_solve(apply_JT, P, b, method: GeneralizedAlpha):
             [refine & small & finite, refine & give_up, built], [_DONE, _BUILD, _DONE], phase
         )
         k = jnp.where((phase == _BUILD) & ~build, 0, k + 1)
-        return w, A, k, phase, count + 1
+        return w, A, k, phase, count + 1, jnp.where(refine, corr, inf)
 
-    w, _, _, _, count = jax.lax.while_loop(lambda c: c[3] != _DONE, body, carry0)
+    w, _, _, _, count, _ = jax.lax.while_loop(lambda c: c[3] != _DONE, body, carry0)
     return w, count
 
 

@@ -103,17 +103,12 @@ def newton(
         dx = Jinv @ jnp.where(finished, c["F0"], Fp)
         x_new = x - dx
         size = jnp.max(jnp.abs(dx) / (atol + rtol * jnp.abs(x_new)))
-        # converged: the correction is below the tolerance, or, contracting linearly at
-        # the rate of the last two corrections (same matrix), the error it leaves is
-        rate = size / c["size_prev"]
-        left = size * rate / jnp.where(rate < 1.0, 1.0 - rate, 1.0)
-        by_rate = stop_by_rate & jnp.isfinite(c["size_prev"]) & (rate < 1.0) & (left < 1.0)
         # a reused matrix whose correction is not smaller than the last one diverges: its
         # correction is not taken (in a strongly nonlinear step, e.g. just after an
         # impulsive start, taking it throws the iterate away faster than fresh matrices
         # bring it back); the matrix is rebuilt at the iterate, which stays
         diverging = update & ~finished & ~(size < c["size_prev"])
-        done = update & ~diverging & ((size < 1.0) | by_rate | ~jnp.isfinite(size))
+        done = update & ~diverging & _converged(size, c["size_prev"], stop_by_rate)
         # a stale matrix that contracts slowly (or diverges) is refreshed
         refresh = jnp.where(
             update, ((size > 0.25 * c["size_prev"]) | diverging) & ~done, c["refresh"] & ~start
@@ -134,20 +129,44 @@ def newton(
             bad_start=jnp.where(c["evals"] == 0, ~jnp.all(jnp.isfinite(Fp)), c["bad_start"]),
         )
 
-    init = dict(
-        x=x0,
-        Jinv=J0inv,
+    init = _carry0(
+        x0,
+        J0inv,
+        active,
         J=jnp.zeros((N, N), dtype=x0.dtype),
         F0=jnp.zeros(N, dtype=x0.dtype),
         col=jnp.asarray(-1),
+    )
+    return _outcome(jax.lax.while_loop(cond, body, init))
+
+
+def _converged(size, size_prev, stop_by_rate):
+    """Newton's stop: the correction's scaled size is below 1, or, contracting linearly at
+    the rate of the last two corrections (same matrix), the error it leaves is (or the
+    size is not finite: a failure, which the caller sees in x)."""
+    rate = size / size_prev
+    left = size * rate / jnp.where(rate < 1.0, 1.0 - rate, 1.0)
+    by_rate = stop_by_rate & jnp.isfinite(size_prev) & (rate < 1.0) & (left < 1.0)
+    return (size < 1.0) | by_rate | ~jnp.isfinite(size)
+
+
+def _carry0(x0, J0inv, active, **extra):
+    """The loop's first carry: no update yet, the matrix to build if J0inv is not finite."""
+    return dict(
+        x=x0,
+        Jinv=J0inv,
         k=jnp.asarray(0),
         evals=jnp.asarray(0),
         size_prev=jnp.asarray(jnp.inf, dtype=x0.dtype),
         done=~jnp.asarray(active),
         refresh=~jnp.all(jnp.isfinite(J0inv)),
         bad_start=jnp.asarray(False),
+        **extra,
     )
-    out = jax.lax.while_loop(cond, body, init)
+
+
+def _outcome(out):
+    """(x, Jinv, converged, residual evaluations, non-finite start) of the final carry."""
     x = out["x"]
     ok = out["done"] & jnp.all(jnp.isfinite(x))
     return x, out["Jinv"], ok, out["evals"], out["bad_start"] & ~ok
@@ -179,11 +198,8 @@ def _newton_batched(F, x0, J0inv, *, atol, rtol, max_steps, active, stop_by_rate
         x_new = x - dx
         size = jnp.max(jnp.abs(dx) / (atol + rtol * jnp.abs(x_new)))
         size_prev = jnp.where(fresh, jnp.inf, c["size_prev"])
-        rate = size / size_prev
-        left = size * rate / jnp.where(rate < 1.0, 1.0 - rate, 1.0)
-        by_rate = stop_by_rate & jnp.isfinite(size_prev) & (rate < 1.0) & (left < 1.0)
         diverging = ~fresh & ~(size < size_prev)
-        done = ~diverging & ((size < 1.0) | by_rate | ~jnp.isfinite(size))
+        done = ~diverging & _converged(size, size_prev, stop_by_rate)
         return dict(
             x=jnp.where(diverging, x, x_new),
             Jinv=Jinv,
@@ -195,20 +211,7 @@ def _newton_batched(F, x0, J0inv, *, atol, rtol, max_steps, active, stop_by_rate
             bad_start=jnp.where(c["evals"] == 0, ~jnp.all(jnp.isfinite(Fx)), c["bad_start"]),
         )
 
-    init = dict(
-        x=x0,
-        Jinv=J0inv,
-        k=jnp.asarray(0),
-        evals=jnp.asarray(0),
-        size_prev=jnp.asarray(jnp.inf, dtype=x0.dtype),
-        done=~jnp.asarray(active),
-        refresh=~jnp.all(jnp.isfinite(J0inv)),
-        bad_start=jnp.asarray(False),
-    )
-    out = jax.lax.while_loop(cond, body, init)
-    x = out["x"]
-    ok = out["done"] & jnp.all(jnp.isfinite(x))
-    return x, out["Jinv"], ok, out["evals"], out["bad_start"] & ~ok
+    return _outcome(jax.lax.while_loop(cond, body, _carry0(x0, J0inv, active)))
 
 
 def grouped_columns(F, x, F0, J, color, building, coloring):

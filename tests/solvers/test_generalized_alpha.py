@@ -240,7 +240,10 @@ def test_newton_start_and_matrix_age_change_results_only_within_tolerance():
 def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one():
     """The reverse-mode solve J^T w = b from Newton's stale iteration matrix: refined to
     1e-10 relative (the stopping tolerance; measured 3e-12) when the matrix contracts, in
-    fewer vjps than the exact matrix's N; J^T built from N vjps and solved when the matrix
+    fewer vjps than the exact matrix's N. With P = 0.95 J^-T the error contracts by exactly
+    0.05 a refinement, from 0.05 |w|: after k corrections it is 0.05^(k+1) |w|, and the
+    stop by the rate of the last two corrections takes 7 (error 3.9e-11 |w|), where the
+    correction alone falls below 1e-10 |w| only after 8. J^T built from N vjps and solved when the matrix
     does not contract (the wrong sign: it diverges, and after the 12 refinements the
     columns are built) or is missing (NaN, before Newton built one), or with
     derivative_solve "exact"; w = 0 and no vjp for b = 0."""
@@ -255,6 +258,7 @@ def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one
     stale = jnp.linalg.inv(J + 0.02 * jnp.asarray(rng.normal(size=(N, N))))
     cases = {
         "stale": (stale, GA(), None),
+        "contraction 0.05": (0.95 * jnp.linalg.inv(J), GA(), 7),
         "wrong sign": (-stale, GA(), ga._REFINE_MAX_STEPS + N),
         "missing": (stale * jnp.nan, GA(), N),
         "exact": (stale, GA(derivative_solve="exact"), N),
