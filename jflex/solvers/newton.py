@@ -63,8 +63,9 @@ def newton(
     differences (:mod:`jflex.solvers.sparsity`) instead of one column per evaluation.
     `batched` (without `coloring`): build all N columns in one iteration, from the residual
     vmapped over the N displaced points (a second, vmapped copy of the residual in the
-    program; the same N + 1 evaluations, the same iterates, at a fraction of the cost of N
-    separate ones where the residual is many small operations)."""
+    program; N + 1 evaluations per build and the same iterates, up to the round-off in
+    which the two matrices differ, at a fraction of the cost of N separate evaluations
+    where the residual is many small operations)."""
     if batched and coloring is None:
         return _newton_batched(
             F,

@@ -46,9 +46,11 @@ def test_batched_build_takes_the_column_builds_iterates():
         # the returned matrix is the inverse Jacobian at the last build, to the difference
         # error (steps 1e-5 (1 + |x|), second derivative ~ 3 |x|: ~1e-4 relative)
         np.testing.assert_allclose(bat[1], col[1], rtol=1e-9, atol=1e-12)
-    # the stale start rebuilt its matrix at least once: more than one evaluation an update,
-    # fewer than from no matrix
-    assert int(col[3]) > 1
+    # the stale start did rebuild its matrix (it contracts slowly at b far from 0): the
+    # matrix returned is not the stale one, in fewer evaluations than from no matrix
+    assert not np.allclose(col[1], stale, rtol=1e-3)
+    fresh = _solve(b, False)
+    assert int(col[3]) < int(fresh[3])
 
 
 def test_batched_build_under_vmap_is_each_members_own_solve():
