@@ -12,14 +12,34 @@ for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
     _EPS[_i, _j, _k], _EPS[_i, _k, _j] = 1.0, -1.0
 
 
+def mm(a, b):
+    """``a @ b`` for small operands (matrices or vectors: 3 x 3 rotations, marker offsets)
+    as a broadcast product and a sum. XLA fuses these with their neighbours into one
+    kernel, while on CPU it runs every dot, however small, as a kernel of its own; a time
+    step's residual is hundreds of such products, and each kernel costs compile time and a
+    dispatch per evaluation (benchmarks/RESULTS.md). Same values to round-off."""
+    if a.ndim == 2 and b.ndim == 2:
+        return jnp.sum(a[:, :, None] * b[None, :, :], axis=1)
+    if a.ndim == 2 and b.ndim == 1:
+        return jnp.sum(a * b[None, :], axis=1)
+    if a.ndim == 1 and b.ndim == 2:
+        return jnp.sum(a[:, None] * b, axis=0)
+    if a.ndim == 1 and b.ndim == 1:
+        return jnp.sum(a * b)
+    raise ValueError(f"mm: operands of shapes {a.shape} and {b.shape} (matrices or vectors)")
+
+
 def skew(v: Float[Array, "3"]) -> Float[Array, "3 3"]:
     """Skew-symmetric matrix with ``skew(a) @ b == cross(a, b)``."""
-    return jnp.einsum("ijk,j->ik", _EPS, v)
+    z = jnp.zeros_like(v[0])
+    return jnp.stack(
+        [jnp.stack([z, -v[2], v[1]]), jnp.stack([v[2], z, -v[0]]), jnp.stack([-v[1], v[0], z])]
+    )
 
 
 def vee(m: Float[Array, "3 3"]) -> Float[Array, "3"]:
     """Inverse of :func:`skew` (takes the skew part of ``m``)."""
-    return 0.5 * jnp.einsum("ijk,ik->j", _EPS, m)
+    return 0.5 * jnp.stack([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
 
 
 def _elementary_rotations():
@@ -39,22 +59,22 @@ def rot_123(theta: Float[Array, "3"]) -> Float[Array, "3 3"]:
     """Rotation matrix of the 1-2-3 (x, then y, then z; body-fixed) Euler sequence,
     ``R_x(theta_0) R_y(theta_1) R_z(theta_2)``."""
     R = _ROT_P + jnp.cos(theta)[:, None, None] * _ROT_C + jnp.sin(theta)[:, None, None] * _ROT_S
-    return R[0] @ R[1] @ R[2]
+    return mm(mm(R[0], R[1]), R[2])
 
 
 def axis_angle(axis: Float[Array, "3"], angle) -> Float[Array, "3 3"]:
     """Rotation by ``angle`` [rad] about the unit vector ``axis`` (Rodrigues)."""
     k = skew(axis)
-    return jnp.eye(3) + jnp.sin(angle) * k + (1.0 - jnp.cos(angle)) * (k @ k)
+    return jnp.eye(3) + jnp.sin(angle) * k + (1.0 - jnp.cos(angle)) * mm(k, k)
 
 
 def rotvec(phi: Float[Array, "3"]) -> Float[Array, "3 3"]:
     """Rotation matrix exp(skew(phi)) of a rotation vector; smooth (and differentiable) at 0."""
-    t2 = phi @ phi
+    t2 = jnp.sum(phi * phi)
     small = t2 < 1e-12
     t2s = jnp.where(small, 1.0, t2)
     t = jnp.sqrt(t2s)
     a = jnp.where(small, 1.0 - t2 / 6.0, jnp.sin(t) / t)
     b = jnp.where(small, 0.5 - t2 / 24.0, (1.0 - jnp.cos(t)) / t2s)
     k = skew(phi)
-    return jnp.eye(3) + a * k + b * (k @ k)
+    return jnp.eye(3) + a * k + b * mm(k, k)

@@ -25,7 +25,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .._checks import check_value
-from .._math import rot_123
+from .._math import mm, rot_123
 from . import ffr, kinematics, operators, structured
 from .operators import PointOperators, point_operators
 from .quadrature import gauss_legendre
@@ -280,7 +280,7 @@ class Beam(eqx.Module):
         """Foreshortening accumulated by the elements before each element (paper Fig. 2)."""
         d = self.element_dofs(q_f)
         G = self.element_shortening()
-        per_elem = -0.5 * jnp.einsum("ea,eab,eb->e", d, G, d)
+        per_elem = -0.5 * jnp.sum(d[:, :, None] * G * d[:, None, :], axis=(1, 2))
         return jnp.cumsum(per_elem) - per_elem
 
     # ------------------------------------------------------------------ kinematics
@@ -346,14 +346,14 @@ class Beam(eqx.Module):
             if e > 0:
                 before = _gather_padded(q_f, self.element_map[:e])  # (e, 12)
                 G = self.element_shortening()[:e]
-                x = x - 0.5 * jnp.einsum("ea,eab,eb->", before, G, before)
+                x = x - 0.5 * jnp.sum(before[:, :, None] * G * before[:, None, :])
         return d, l, S0, S1, x
 
     def displacement_at(self, q_f: Float[Array, " nf"], x_fraction: float) -> Float[Array, "3"]:
         """Body-frame position u_G of the centre-line point at x = fraction * L: paper 2.8 at
         y = z = 0, ``(x + u0 + u_s, v0, w0)``."""
         d, _, S0, _, x = self._centre_point(q_f, x_fraction)
-        return (S0[:3] @ d).at[0].add(x)
+        return mm(S0[:3], d).at[0].add(x)
 
     def centerline_fractions(self, per_element: int = 8) -> np.ndarray:
         """Sample positions x / L: `per_element` equal steps in every element, plus the tip
@@ -386,14 +386,14 @@ class Beam(eqx.Module):
     def rotation_at(self, q_f: Float[Array, " nf"], x_fraction: float) -> Float[Array, "3"]:
         """Small cross-section rotations (theta_x, theta_y, theta_z) = (phi, -w0', v0')."""
         d, _, S0, S1, _ = self._centre_point(q_f, x_fraction)
-        return jnp.stack([S0[3], -S1[2], S1[1]]) @ d
+        return mm(jnp.stack([S0[3], -S1[2], S1[1]]), d)
 
     def marker_frame(self, q_f: Float[Array, " nf"], x_fraction: float):
         """Position u_P (3,) and rotation A_P (3, 3) of a marker on the centre line, in the
         body frame; A_P from the small rotations by the 1-2-3 sequence (paper 3.7)."""
         d, _, S0, S1, x = self._centre_point(q_f, x_fraction)
-        theta = jnp.stack([S0[3], -S1[2], S1[1]]) @ d
-        return (S0[:3] @ d).at[0].add(x), rot_123(theta)
+        theta = mm(jnp.stack([S0[3], -S1[2], S1[1]]), d)
+        return mm(S0[:3], d).at[0].add(x), rot_123(theta)
 
     # ------------------------------------------------------------------ body terms
     def inertia(self, q_f: Float[Array, " nf"]) -> ffr.BodyInertia:
@@ -506,7 +506,7 @@ class Beam(eqx.Module):
     def elastic_force(self, q_f: Float[Array, " nf"]) -> Float[Array, " nf"]:
         """K_f q_f (nf,) element by element (O(nf); the same as ``stiffness() @ q_f``)."""
         d = self.element_dofs(q_f)
-        return structured.scatter(self, jnp.einsum("eab,eb->ea", self.element_stiffness(), d))
+        return structured.scatter(self, jnp.sum(self.element_stiffness() * d[:, None, :], axis=-1))
 
     def with_formulation(self, formulation: Literal["linear", "nonlinear"]) -> "Beam":
         """This beam with another formulation (everything else shared)."""

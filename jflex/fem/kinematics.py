@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .._math import mm
 from .quadrature import gauss_legendre
 from .section import BeamSection
 from .shape import centerline_derivatives
@@ -35,15 +36,15 @@ def partial_shortening(
 
     def integrand(s):
         _, S1, _ = centerline_derivatives(s, l)
-        dv, dw = S1[1] @ d, S1[2] @ d
+        dv, dw = mm(S1[1], d), mm(S1[2], d)
         return dv**2 + dw**2
 
     if isinstance(xi, float | int | np.floating):  # a fixed point: rows from constants
         _, S1, _ = centerline_derivatives(xi * _INNER_XI, l)
-        vals = (S1[:, 1] @ d) ** 2 + (S1[:, 2] @ d) ** 2
+        vals = mm(S1[:, 1], d) ** 2 + mm(S1[:, 2], d) ** 2
     else:
         vals = jax.vmap(integrand)(xi * _INNER_XI)
-    return -0.5 * l * xi * jnp.dot(_INNER_W, vals)
+    return -0.5 * l * xi * jnp.sum(_INNER_W * vals)
 
 
 def section_points(section: BeamSection) -> tuple[Float[Array, "4 2"], Float[Array, "4"]]:
@@ -74,8 +75,8 @@ def point_position(
     element. `nonlinear` (static) adds the foreshortening; `rotary_inertia` (static) keeps
     the sections' elastic rotation in the axial field (False: Euler-Bernoulli)."""
     S0, S1, _ = centerline_derivatives(xi, l)
-    u0, v0, w0, ph = S0 @ d
-    dv, dw = S1[1] @ d, S1[2] @ d
+    u0, v0, w0, ph = mm(S0, d)
+    dv, dw = mm(S1[1], d), mm(S1[2], d)
     if nonlinear:
         us = us0 + partial_shortening(d, l, xi)
     else:

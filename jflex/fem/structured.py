@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._math import mm
 from .ffr import BodyInertia
 from .shape import N_ELEM_DOF
 
@@ -71,21 +72,21 @@ class _LocalJacobian(NamedTuple):
 
     def apply(self, d: Array) -> Array:
         """Nloc_p d_e (ne, Pe, 3) for element vectors d (ne, 12)."""
-        out = jnp.einsum("epia,ea->epi", self.L, d)
+        out = jnp.sum(self.L * d[:, None, None, :], axis=-1)
         if self.Gd is None:
             return out
         ng = self.Gd.shape[1]
-        short = jnp.repeat(jnp.einsum("ega,ea->eg", self.Gd, d), out.shape[1] // ng, axis=1)
+        short = jnp.repeat(jnp.sum(self.Gd * d[:, None, :], axis=-1), out.shape[1] // ng, axis=1)
         return out.at[..., 0].add(-short)
 
     def transpose(self, y: Array) -> Array:
         """sum_p Nloc_p^T y_p (ne, 12) for point vectors y (ne, Pe, 3)."""
-        out = jnp.einsum("epia,epi->ea", self.L, y)
+        out = jnp.sum(self.L * y[..., None], axis=(1, 2))
         if self.Gd is None:
             return out
         ne, ng = self.Gd.shape[:2]
         yx = jnp.sum(y[..., 0].reshape(ne, ng, -1), axis=2)  # (ne, ng)
-        return out - jnp.einsum("ega,eg->ea", self.Gd, yx)
+        return out - jnp.sum(self.Gd * yx[..., None], axis=1)
 
 
 def _point_data(beam: Beam, q_f, q_f_dot):
@@ -101,21 +102,21 @@ def _point_data(beam: Beam, q_f, q_f_dot):
     d = beam.element_dofs(q_f)
     dd = beam.element_dofs(q_f_dot)
     ne, n_points = ops.masses.shape
-    u = ops.positions + jnp.einsum("epia,ea->epi", ops.linear, d)
-    ud = jnp.einsum("epia,ea->epi", ops.linear, dd)
+    u = ops.positions + jnp.sum(ops.linear * d[:, None, None, :], axis=-1)
+    ud = jnp.sum(ops.linear * dd[:, None, None, :], axis=-1)
     udd = jnp.zeros_like(u)
     if beam.formulation == "nonlinear":
         ng = ops.shortening.shape[1]
         per_gauss = lambda a: jnp.repeat(a, n_points // ng, axis=1)  # (ne, ng) -> (ne, Pe)
-        Ge_d = jnp.einsum("eab,eb->ea", ops.element_shortening, d)
-        Ge_dd = jnp.einsum("eab,eb->ea", ops.element_shortening, dd)
+        Ge_d = jnp.sum(ops.element_shortening * d[:, None, :], axis=-1)
+        Ge_dd = jnp.sum(ops.element_shortening * dd[:, None, :], axis=-1)
         sigma = -Ge_d  # d(shortening of the element) / d d_e
         excl = lambda a: jnp.cumsum(a, axis=0) - a
         us0 = excl(-0.5 * jnp.sum(d * Ge_d, axis=1))
         usd0 = excl(-jnp.sum(dd * Ge_d, axis=1))
         usdd0 = excl(-jnp.sum(dd * Ge_dd, axis=1))
-        G_d = jnp.einsum("egab,eb->ega", ops.shortening, d)
-        G_dd = jnp.einsum("egab,eb->ega", ops.shortening, dd)
+        G_d = jnp.sum(ops.shortening * d[:, None, None, :], axis=-1)
+        G_dd = jnp.sum(ops.shortening * dd[:, None, None, :], axis=-1)
         us = us0[:, None] + per_gauss(-0.5 * jnp.sum(d[:, None, :] * G_d, axis=2))
         usd = usd0[:, None] + per_gauss(-jnp.sum(dd[:, None, :] * G_d, axis=2))
         usdd = usdd0[:, None] + per_gauss(-jnp.sum(dd[:, None, :] * G_dd, axis=2))
@@ -221,7 +222,7 @@ def inertial_force(
         acc = acc + (jnp.cumsum(s) - s)[:, None, None] * _EX[None, None, :]
     om, al = jnp.broadcast_to(omega, u.shape), jnp.broadcast_to(alpha, u.shape)
     a = (
-        (A.T @ (R_ddot - gravity))[None, None, :]
+        mm(A.T, R_ddot - gravity)[None, None, :]
         + jnp.cross(al, u)
         + jnp.cross(om, jnp.cross(om, u))
         + 2.0 * jnp.cross(om, ud)
@@ -229,7 +230,7 @@ def inertial_force(
         + acc
     )
     wa = w[..., None] * a
-    f_r = A @ jnp.sum(wa, axis=(0, 1))
+    f_r = mm(A, jnp.sum(wa, axis=(0, 1)))
     f_t = jnp.sum(jnp.cross(u, wa), axis=(0, 1))
     f_f = _transpose(beam, jac, sigma, wa)
     mff_qd = _transpose(beam, jac, sigma, w[..., None] * ud)
@@ -239,4 +240,4 @@ def inertial_force(
 def quadratic_velocity(A: Float[Array, "3 3"], qv_body: Float[Array, " n"]) -> Float[Array, " n"]:
     """Q_v (paper 2.26) from :func:`terms`' body-frame sums: ``-[A sum w b, sum w u x b,
     sum w N^T b]``."""
-    return -jnp.concatenate([A @ qv_body[:3], qv_body[3:]])
+    return -jnp.concatenate([mm(A, qv_body[:3]), qv_body[3:]])

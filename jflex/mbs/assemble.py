@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._math import rotvec, vee
+from .._math import mm, rotvec, vee
 from .marker import parse_marker
 from .model import GROUND, Model
 
@@ -28,7 +28,7 @@ def marker_global(model: Model, poses, ref: str):
     i = model.topology.body_names.index(body)
     R, A, qf = poses[i]
     u, Am = model.bodies[i].marker_frame(qf, marker)
-    return R + A @ u, A @ Am
+    return R + mm(A, u), mm(A, Am)
 
 
 def body_poses(model: Model, q: Float[Array, " n"], t, delta=None) -> list:
@@ -46,14 +46,14 @@ def body_poses(model: Model, q: Float[Array, " n"], t, delta=None) -> list:
         qj = j.coordinates(t, q[sl[0] : sl[1]] if sl is not None else jnp.zeros(0))
         Rp, Ap = marker_global(model, poses, j.parent)
         tj, Rj = j.motion.transform(qj)
-        Rm, Am = Rp + Ap @ tj, Ap @ Rj
+        Rm, Am = Rp + mm(Ap, tj), mm(Ap, Rj)
         if delta is not None:
-            Rm, Am = Rm + Am @ delta[k, :3], Am @ rotvec(delta[k, 3:])
+            Rm, Am = Rm + mm(Am, delta[k, :3]), mm(Am, rotvec(delta[k, 3:]))
         c = top.child_body[k]
         _, cm = parse_marker(j.child)
         uc, Ac = model.bodies[c].marker_frame(poses[c][2], cm)
-        A = Am @ Ac.T
-        poses[c][0], poses[c][1] = Rm - A @ uc, A
+        A = mm(Am, Ac.T)
+        poses[c][0], poses[c][1] = Rm - mm(A, uc), A
     return [tuple(p) for p in poses]
 
 
@@ -65,7 +65,7 @@ def poses_and_velocities(model: Model, q, qd, t) -> tuple[list, list]:
     )
     out = []
     for (R, A, qf), (Rd, Ad, qfd) in zip(poses, dposes):
-        out.append(jnp.concatenate([Rd, vee(A.T @ Ad), qfd]))
+        out.append(jnp.concatenate([Rd, vee(mm(A.T, Ad)), qfd]))
     return poses, out
 
 
@@ -131,8 +131,8 @@ def dynamic_residual(
     poses, dposes, ddposes = pose_jets(model, q, qd, qdd, t) if jets is None else jets
     y = []
     for b, (_, A, qf), (Rd, Ad, qfd), (Rdd, Add, qfdd) in zip(model.bodies, poses, dposes, ddposes):
-        vb = jnp.concatenate([Rd, vee(A.T @ Ad), qfd])
-        ab = jnp.concatenate([Rdd, vee(Ad.T @ Ad + A.T @ Add), qfdd])
+        vb = jnp.concatenate([Rd, vee(mm(A.T, Ad)), qfd])
+        ab = jnp.concatenate([Rdd, vee(mm(Ad.T, Ad) + mm(A.T, Add)), qfdd])
         y.append(b.dynamic_force(A, vb, ab, qf, model.gravity))
     for ld in model.loads:
         body, marker = parse_marker(ld.marker)

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._math import rotvec
+from .._math import mm, rotvec
 from . import assemble
 from .model import Model
 
@@ -34,7 +34,7 @@ def constraint_of_poses(model: Model, poses) -> Float[Array, " m"]:
     """C (m,) of all cut joints for the body poses of :func:`jflex.mbs.assemble.body_poses`."""
     parts = []
     for j, (rp, Ap, rc, Ac) in zip(model.cut_joints, _cut_frames(model, poses)):
-        parts.append(j.motion.constraint(Ap.T @ (rc - rp), Ap.T @ Ac))
+        parts.append(j.motion.constraint(mm(Ap.T, rc - rp), mm(Ap.T, Ac)))
     return jnp.concatenate(parts)
 
 

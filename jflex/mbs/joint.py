@@ -24,7 +24,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .._checks import check_value
-from .._math import axis_angle, rotvec
+from .._math import axis_angle, mm, rotvec
 
 
 def _unit(axis, who):
@@ -89,7 +89,7 @@ class RevoluteMotion(AbstractMotion):
 
     def constraint(self, r_rel, A_rel):
         b = _normals(self.axis)
-        return jnp.concatenate([r_rel, b @ (A_rel @ self.axis)])
+        return jnp.concatenate([r_rel, mm(b, mm(A_rel, self.axis))])
 
 
 class PrismaticMotion(AbstractMotion):
@@ -105,7 +105,7 @@ class PrismaticMotion(AbstractMotion):
 
     def constraint(self, r_rel, A_rel):
         b = _normals(self.axis)
-        return jnp.concatenate([b @ r_rel, _rotation_residual(A_rel)])
+        return jnp.concatenate([mm(b, r_rel), _rotation_residual(A_rel)])
 
 
 class CylindricalMotion(AbstractMotion):
@@ -121,7 +121,7 @@ class CylindricalMotion(AbstractMotion):
 
     def constraint(self, r_rel, A_rel):
         b = _normals(self.axis)
-        return jnp.concatenate([b @ r_rel, b @ (A_rel @ self.axis)])
+        return jnp.concatenate([mm(b, r_rel), mm(b, mm(A_rel, self.axis))])
 
 
 class UniversalMotion(AbstractMotion):
@@ -134,10 +134,10 @@ class UniversalMotion(AbstractMotion):
     kind: ClassVar[str] = "universal"
 
     def transform(self, q):
-        return jnp.zeros(3), axis_angle(self.axis1, q[0]) @ axis_angle(self.axis2, q[1])
+        return jnp.zeros(3), mm(axis_angle(self.axis1, q[0]), axis_angle(self.axis2, q[1]))
 
     def constraint(self, r_rel, A_rel):
-        cross = self.axis1 @ (A_rel @ self.axis2) - self.axis1 @ self.axis2
+        cross = mm(self.axis1, mm(A_rel, self.axis2)) - self.axis1 @ self.axis2
         return jnp.concatenate([r_rel, cross[None]])
 
 
@@ -197,7 +197,7 @@ class PointOnLineMotion(AbstractMotion):
         raise NotImplementedError("a point-on-line joint can only close a loop")
 
     def constraint(self, r_rel, A_rel):
-        return _normals(self.axis) @ r_rel
+        return mm(_normals(self.axis), r_rel)
 
 
 class PointOnPlaneMotion(AbstractMotion):
@@ -214,7 +214,7 @@ class PointOnPlaneMotion(AbstractMotion):
         raise NotImplementedError("a point-on-plane joint can only close a loop")
 
     def constraint(self, r_rel, A_rel):
-        return (self.normal @ r_rel)[None]
+        return mm(self.normal, r_rel)[None]
 
 
 class Joint(eqx.Module):
