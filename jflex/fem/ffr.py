@@ -19,7 +19,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._math import skew
+from .._math import mm, skew
 
 
 class BodyInertia(eqx.Module):
@@ -59,8 +59,8 @@ def mass_matrix(A: Float[Array, "3 3"], inertia: BodyInertia) -> Float[Array, "n
     m, S = inertia.mass, inertia.first_moment
     nf = inertia.M_ff.shape[0]
     M_rr = m * jnp.eye(3)
-    M_rt = -A @ skew(S)
-    M_rf = A @ inertia.Nbar
+    M_rt = -mm(A, skew(S))
+    M_rf = mm(A, inertia.Nbar)
     top = jnp.concatenate([M_rr, M_rt, M_rf], axis=1)
     mid = jnp.concatenate([M_rt.T, inertia.inertia, inertia.M_tf], axis=1)
     bot = jnp.concatenate([M_rf.T, inertia.M_tf.T, inertia.M_ff], axis=1)
@@ -85,7 +85,7 @@ def quadratic_velocity_from_points(
     """
     om = jnp.broadcast_to(omega, u.shape)
     b = jnp.cross(om, jnp.cross(om, u)) + 2.0 * jnp.cross(om, udot) + uddot0
-    Qr = -A @ jnp.einsum("p,pi->i", w, b)
+    Qr = -mm(A, jnp.einsum("p,pi->i", w, b))
     Qt = -jnp.einsum("p,pi->i", w, jnp.cross(u, b))
     Qf = -jnp.einsum("p,pia,pi->a", w, N, b)
     return jnp.concatenate([Qr, Qt, Qf])
@@ -95,9 +95,9 @@ def gravity_force(
     A: Float[Array, "3 3"], g: Float[Array, "3"], inertia: BodyInertia
 ) -> Float[Array, " n"]:
     """Generalized gravity ``Q_g`` (paper 2.28) for the global gravity vector `g` [m/s^2]."""
-    gb = A.T @ g
+    gb = mm(A.T, g)
     return jnp.concatenate(
-        [inertia.mass * g, jnp.cross(inertia.first_moment, gb), inertia.Nbar.T @ gb]
+        [inertia.mass * g, jnp.cross(inertia.first_moment, gb), mm(inertia.Nbar.T, gb)]
     )
 
 
@@ -108,5 +108,5 @@ def point_force(
     N_p: Float[Array, "3 nf"],
 ) -> Float[Array, " n"]:
     """Generalized force ``Q_e`` (paper 2.31) of a global force at body-frame point `u_p`."""
-    fb = A.T @ force
-    return jnp.concatenate([force, jnp.cross(u_p, fb), N_p.T @ fb])
+    fb = mm(A.T, force)
+    return jnp.concatenate([force, jnp.cross(u_p, fb), mm(N_p.T, fb)])

@@ -18,6 +18,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .._checks import check_value
+from .._math import mm
 from ..fem import ffr
 from ..fem.beam import Beam
 from ..fem.shape import N_NODE_DOF
@@ -295,7 +296,7 @@ class RigidBody(AbstractBody):
         inert = self.inertia(q_f)
         S, J = inert.first_moment, inert.inertia
         qv = jnp.concatenate(
-            [-A @ jnp.cross(omega, jnp.cross(omega, S)), -jnp.cross(omega, J @ omega)]
+            [-mm(A, jnp.cross(omega, jnp.cross(omega, S))), -jnp.cross(omega, mm(J, omega))]
         )
         return qv + ffr.gravity_force(A, gravity, inert)
 
@@ -320,7 +321,7 @@ class RigidBody(AbstractBody):
 
     def dynamic_force(self, A, v, v_dot, q_f, gravity):
         M, Q = self.terms(A, v[3:6], q_f, v[6:], gravity)
-        return M @ v_dot - Q
+        return mm(M, v_dot) - Q
 
     def with_constants(self):
         return self

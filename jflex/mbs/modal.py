@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._math import mm
 from ..fem import fe_model, ffr, invariants, reduction, structured
 from ..fem.beam import Beam
 from ..fem.shape import N_NODE_DOF
@@ -112,9 +113,9 @@ class AbstractModalBody(AbstractBody):
     def terms(self, A, omega, q_f, q_f_dot, gravity):
         inert, sums = self.invariants.inertia_and_velocity_terms(omega, q_f, q_f_dot)
         qv = structured.quadratic_velocity(A, sums)
-        elastic = -self.elastic_stiffness(omega) @ q_f - (
-            self.damping_mass * (inert.M_ff @ q_f_dot)
-            + self.damping_stiffness * (self.stiffness @ q_f_dot)
+        elastic = -mm(self.elastic_stiffness(omega), q_f) - (
+            self.damping_mass * mm(inert.M_ff, q_f_dot)
+            + self.damping_stiffness * mm(self.stiffness, q_f_dot)
         )
         Q = qv + ffr.gravity_force(A, gravity, inert) + jnp.concatenate([jnp.zeros(6), elastic])
         return ffr.mass_matrix(A, inert), Q
@@ -124,7 +125,7 @@ class AbstractModalBody(AbstractBody):
 
     def dynamic_force(self, A, v, v_dot, q_f, gravity):
         M, Q = self.terms(A, v[3:6], q_f, v[6:], gravity)
-        return M @ v_dot - Q
+        return mm(M, v_dot) - Q
 
     def with_constants(self):
         return self  # the invariants and the reduced matrices are built once, in __init__

@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._math import skew, vee
+from .._math import mm, skew, vee
 from ..fem import ffr, structured
 from ..fem.beam import Beam
 
@@ -36,8 +36,8 @@ def beam_terms(beam: Beam, A, omega, q_f, q_f_dot, gravity):
     inert, qv_body = beam.terms(omega, q_f, q_f_dot)  # element-level sums
     qv = structured.quadratic_velocity(A, qv_body)
     K = beam.stiffness()
-    elastic = -K @ q_f - (
-        beam.damping_mass * (inert.M_ff @ q_f_dot) + beam.damping_stiffness * (K @ q_f_dot)
+    elastic = -mm(K, q_f) - (
+        beam.damping_mass * mm(inert.M_ff, q_f_dot) + beam.damping_stiffness * mm(K, q_f_dot)
     )
     Q = qv + ffr.gravity_force(A, gravity, inert) + jnp.concatenate([jnp.zeros(6), elastic])
     return ffr.mass_matrix(A, inert), Q
@@ -126,8 +126,8 @@ def piece_frames(pieces: tuple[Beam, ...], q_f) -> tuple:
     tips = per_piece(pieces, lambda p, q: p.marker_frame(q, 1.0), split_coords(pieces, q_f))
     r, C = [jnp.zeros(3, dtype=q_f.dtype)], [jnp.eye(3, dtype=q_f.dtype)]
     for u, A_tip in tips[:-1]:
-        r.append(r[-1] + C[-1] @ u)
-        C.append(C[-1] @ A_tip)
+        r.append(r[-1] + mm(C[-1], u))
+        C.append(mm(C[-1], A_tip))
     return jnp.stack(r), jnp.stack(C)
 
 
@@ -136,9 +136,10 @@ def piece_velocities(pieces: tuple[Beam, ...], A, q_f, v) -> list:
     qfd = v[6:]
     (r, C), (dr, dC) = jax.jvp(lambda q: piece_frames(pieces, q), (q_f,), (qfd,))
     omega = v[3:6]
-    R_dot = v[None, :3] + (jnp.cross(omega[None, :], r) + dr) @ A.T
-    rel = jnp.einsum("kji,kjl->kil", C, dC)  # C_i^T dC_i, skew
-    omega_i = jnp.einsum("kji,j->ki", C, omega) + jax.vmap(vee)(rel)
+    X = jnp.cross(omega[None, :], r) + dr
+    R_dot = v[None, :3] + jnp.sum(X[:, None, :] * A[None, :, :], axis=2)  # rows A X_i
+    rel = jnp.sum(C[:, :, :, None] * dC[:, :, None, :], axis=1)  # C_i^T dC_i, skew
+    omega_i = jnp.sum(C * omega[None, :, None], axis=1) + jax.vmap(vee)(rel)
     return [
         jnp.concatenate([R_dot[i], omega_i[i], qd_i])
         for i, qd_i in enumerate(split_coords(pieces, qfd))
@@ -155,17 +156,18 @@ def dynamic_force(pieces: tuple[Beam, ...], A, v, v_dot, q_f, gravity):
     the frames' jvp, transpose by one vjp of the frames with the cotangents A^T F_i and
     ``1/2 C_i skew(T_i)`` (since ``T . vee(M) = 1/2 <skew(T), M>`` for a skew M)."""
     vel = lambda A_, q_, v_: piece_velocities(pieces, A_, q_, v_)
-    v_i, vdot_i = jax.jvp(vel, (A, q_f, v), (A @ skew(v[3:6]), v[6:], v_dot))
+    v_i, vdot_i = jax.jvp(vel, (A, q_f, v), (mm(A, skew(v[3:6])), v[6:], v_dot))
     (r, C), frames_vjp = jax.vjp(lambda q: piece_frames(pieces, q), q_f)
-    A_i = list(jnp.einsum("ij,kjl->kil", A, C))
+    A_i = list(jnp.sum(A[None, :, :, None] * C[:, None, :, :], axis=2))
     forces = per_piece(
         pieces, beam_dynamic_force, A_i, v_i, vdot_i, split_coords(pieces, q_f), shared=(gravity,)
     )
     F = jnp.stack([f[:3] for f in forces])
     T = jnp.stack([f[3:6] for f in forces])
-    F_body = F @ A  # rows A^T F_i
-    moment = jnp.sum(jnp.cross(r, F_body) + jnp.einsum("kij,kj->ki", C, T), axis=0)
-    elastic = frames_vjp((F_body, 0.5 * jnp.einsum("kij,kjl->kil", C, jax.vmap(skew)(T))))[0]
+    F_body = jnp.sum(F[:, :, None] * A[None, :, :], axis=1)  # rows A^T F_i
+    moment = jnp.sum(jnp.cross(r, F_body) + jnp.sum(C * T[:, None, :], axis=2), axis=0)
+    CT = jnp.sum(C[:, :, :, None] * jax.vmap(skew)(T)[:, None, :, :], axis=2)
+    elastic = frames_vjp((F_body, 0.5 * CT))[0]
     elastic = elastic + jnp.concatenate([f[6:] for f in forces])
     return jnp.concatenate([jnp.sum(F, axis=0), moment, elastic])
 
