@@ -17,7 +17,10 @@ def mm(a, b):
     as a broadcast product and a sum. XLA fuses these with their neighbours into one
     kernel, while on CPU it runs every dot, however small, as a kernel of its own; a time
     step's residual is hundreds of such products, and each kernel costs compile time and a
-    dispatch per evaluation (benchmarks/RESULTS.md). Same values to round-off."""
+    dispatch per evaluation (benchmarks/RESULTS.md). Same values to round-off. Products
+    batched over a beam's elements stay einsums: there one batched dot serves every
+    element, and stays one under ``jax.vmap`` (Newton's batched matrix), where a product
+    and a sum measured slower."""
     if a.ndim == 2 and b.ndim == 2:
         return jnp.sum(a[:, :, None] * b[None, :, :], axis=1)
     if a.ndim == 2 and b.ndim == 1:

@@ -280,7 +280,7 @@ class Beam(eqx.Module):
         """Foreshortening accumulated by the elements before each element (paper Fig. 2)."""
         d = self.element_dofs(q_f)
         G = self.element_shortening()
-        per_elem = -0.5 * jnp.sum(d[:, :, None] * G * d[:, None, :], axis=(1, 2))
+        per_elem = -0.5 * jnp.einsum("ea,eab,eb->e", d, G, d)
         return jnp.cumsum(per_elem) - per_elem
 
     # ------------------------------------------------------------------ kinematics
@@ -506,7 +506,7 @@ class Beam(eqx.Module):
     def elastic_force(self, q_f: Float[Array, " nf"]) -> Float[Array, " nf"]:
         """K_f q_f (nf,) element by element (O(nf); the same as ``stiffness() @ q_f``)."""
         d = self.element_dofs(q_f)
-        return structured.scatter(self, jnp.sum(self.element_stiffness() * d[:, None, :], axis=-1))
+        return structured.scatter(self, jnp.einsum("eab,eb->ea", self.element_stiffness(), d))
 
     def with_formulation(self, formulation: Literal["linear", "nonlinear"]) -> "Beam":
         """This beam with another formulation (everything else shared)."""

@@ -73,7 +73,7 @@ def _in_length(coeffs: np.ndarray, l, power):
     """``l^power (c0 + l c1 + l^2 c2)`` for coefficient matrices (3, 12, 12) and lengths
     l (ne,): (ne, 12, 12)."""
     powers = jnp.stack([l**power, l ** (power + 1), l ** (power + 2)], axis=1)  # (ne, 3)
-    return jnp.sum(powers[:, :, None, None] * jnp.asarray(coeffs)[None], axis=1)
+    return jnp.einsum("ek,kab->eab", powers, jnp.asarray(coeffs))
 
 
 # axial u0 (row 0) and twist phi (row 3) enter by their slopes, v0 and w0 (rows 1, 2) by

@@ -72,21 +72,21 @@ class _LocalJacobian(NamedTuple):
 
     def apply(self, d: Array) -> Array:
         """Nloc_p d_e (ne, Pe, 3) for element vectors d (ne, 12)."""
-        out = jnp.sum(self.L * d[:, None, None, :], axis=-1)
+        out = jnp.einsum("epia,ea->epi", self.L, d)
         if self.Gd is None:
             return out
         ng = self.Gd.shape[1]
-        short = jnp.repeat(jnp.sum(self.Gd * d[:, None, :], axis=-1), out.shape[1] // ng, axis=1)
+        short = jnp.repeat(jnp.einsum("ega,ea->eg", self.Gd, d), out.shape[1] // ng, axis=1)
         return out.at[..., 0].add(-short)
 
     def transpose(self, y: Array) -> Array:
         """sum_p Nloc_p^T y_p (ne, 12) for point vectors y (ne, Pe, 3)."""
-        out = jnp.sum(self.L * y[..., None], axis=(1, 2))
+        out = jnp.einsum("epia,epi->ea", self.L, y)
         if self.Gd is None:
             return out
         ne, ng = self.Gd.shape[:2]
         yx = jnp.sum(y[..., 0].reshape(ne, ng, -1), axis=2)  # (ne, ng)
-        return out - jnp.sum(self.Gd * yx[..., None], axis=1)
+        return out - jnp.einsum("ega,eg->ea", self.Gd, yx)
 
 
 def _point_data(beam: Beam, q_f, q_f_dot):
@@ -102,21 +102,21 @@ def _point_data(beam: Beam, q_f, q_f_dot):
     d = beam.element_dofs(q_f)
     dd = beam.element_dofs(q_f_dot)
     ne, n_points = ops.masses.shape
-    u = ops.positions + jnp.sum(ops.linear * d[:, None, None, :], axis=-1)
-    ud = jnp.sum(ops.linear * dd[:, None, None, :], axis=-1)
+    u = ops.positions + jnp.einsum("epia,ea->epi", ops.linear, d)
+    ud = jnp.einsum("epia,ea->epi", ops.linear, dd)
     udd = jnp.zeros_like(u)
     if beam.formulation == "nonlinear":
         ng = ops.shortening.shape[1]
         per_gauss = lambda a: jnp.repeat(a, n_points // ng, axis=1)  # (ne, ng) -> (ne, Pe)
-        Ge_d = jnp.sum(ops.element_shortening * d[:, None, :], axis=-1)
-        Ge_dd = jnp.sum(ops.element_shortening * dd[:, None, :], axis=-1)
+        Ge_d = jnp.einsum("eab,eb->ea", ops.element_shortening, d)
+        Ge_dd = jnp.einsum("eab,eb->ea", ops.element_shortening, dd)
         sigma = -Ge_d  # d(shortening of the element) / d d_e
         excl = lambda a: jnp.cumsum(a, axis=0) - a
         us0 = excl(-0.5 * jnp.sum(d * Ge_d, axis=1))
         usd0 = excl(-jnp.sum(dd * Ge_d, axis=1))
         usdd0 = excl(-jnp.sum(dd * Ge_dd, axis=1))
-        G_d = jnp.sum(ops.shortening * d[:, None, None, :], axis=-1)
-        G_dd = jnp.sum(ops.shortening * dd[:, None, None, :], axis=-1)
+        G_d = jnp.einsum("egab,eb->ega", ops.shortening, d)
+        G_dd = jnp.einsum("egab,eb->ega", ops.shortening, dd)
         us = us0[:, None] + per_gauss(-0.5 * jnp.sum(d[:, None, :] * G_d, axis=2))
         usd = usd0[:, None] + per_gauss(-jnp.sum(dd[:, None, :] * G_d, axis=2))
         usdd = usdd0[:, None] + per_gauss(-jnp.sum(dd[:, None, :] * G_dd, axis=2))
