@@ -13,23 +13,26 @@ for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
 
 
 def mm(a, b):
-    """``a @ b`` for small operands (matrices or vectors: 3 x 3 rotations, marker offsets)
-    as a broadcast product and a sum. XLA fuses these with their neighbours into one
-    kernel, while on CPU it runs every dot, however small, as a kernel of its own; a time
-    step's residual is hundreds of such products, and each kernel costs compile time and a
-    dispatch per evaluation (benchmarks/RESULTS.md). Same values to round-off. Products
-    batched over a beam's elements stay einsums: there one batched dot serves every
-    element, and stays one under ``jax.vmap`` (Newton's batched matrix), where a product
-    and a sum measured slower."""
+    """``a @ b`` for matrices and vectors (3 x 3 rotations and marker offsets; also a
+    body's matrices times a vector) as a broadcast product and a sum. XLA fuses these
+    with their neighbours into one kernel, while on CPU it runs every dot, however small,
+    as a kernel of its own; a time step's residual is hundreds of such products, and each
+    kernel costs compile time and a dispatch per evaluation (benchmarks/RESULTS.md). Same
+    values to round-off. Products batched over a beam's elements stay einsums: there one
+    batched dot serves every element, and stays one under ``jax.vmap`` (Newton's batched
+    matrix), where a product and a sum measured slower."""
+    if a.ndim not in (1, 2) or b.ndim not in (1, 2) or a.shape[-1] != b.shape[0]:
+        raise ValueError(
+            f"mm: operands of shapes {a.shape} and {b.shape} (matrices or vectors whose "
+            "inner dimensions agree)"
+        )
     if a.ndim == 2 and b.ndim == 2:
         return jnp.sum(a[:, :, None] * b[None, :, :], axis=1)
-    if a.ndim == 2 and b.ndim == 1:
+    if a.ndim == 2:
         return jnp.sum(a * b[None, :], axis=1)
-    if a.ndim == 1 and b.ndim == 2:
+    if b.ndim == 2:
         return jnp.sum(a[:, None] * b, axis=0)
-    if a.ndim == 1 and b.ndim == 1:
-        return jnp.sum(a * b)
-    raise ValueError(f"mm: operands of shapes {a.shape} and {b.shape} (matrices or vectors)")
+    return jnp.sum(a * b)
 
 
 def skew(v: Float[Array, "3"]) -> Float[Array, "3 3"]:

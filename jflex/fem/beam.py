@@ -346,7 +346,7 @@ class Beam(eqx.Module):
             if e > 0:
                 before = _gather_padded(q_f, self.element_map[:e])  # (e, 12)
                 G = self.element_shortening()[:e]
-                x = x - 0.5 * jnp.sum(before[:, :, None] * G * before[:, None, :])
+                x = x - 0.5 * jnp.einsum("ea,eab,eb->", before, G, before)
         return d, l, S0, S1, x
 
     def displacement_at(self, q_f: Float[Array, " nf"], x_fraction: float) -> Float[Array, "3"]:
