@@ -14,9 +14,9 @@ for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
 
 def mm(a, b):
     """``a @ b`` for matrices and vectors (3 x 3 rotations and marker offsets; also a
-    body's matrices times a vector) as a broadcast product and a sum. XLA fuses these
-    with their neighbours into one kernel, while on CPU it runs every dot, however small,
-    as a kernel of its own; a time step's residual is hundreds of such products, and each
+    body's matrices times a vector) as a broadcast product and a sum. XLA fuses the
+    product, and the operations that compute its operands, into the sum's kernel, while on
+    CPU it runs every dot, however small, as a kernel of its own; a time step's residual is hundreds of such products, and each
     kernel costs compile time and a dispatch per evaluation (benchmarks/RESULTS.md). Same
     values to round-off. Products batched over a beam's elements stay einsums: there one
     batched dot serves every element, and stays one under ``jax.vmap`` (Newton's batched

@@ -166,8 +166,8 @@ def dynamic_force(pieces: tuple[Beam, ...], A, v, v_dot, q_f, gravity):
     T = jnp.stack([f[3:6] for f in forces])
     F_body = jnp.sum(F[:, :, None] * A[None, :, :], axis=1)  # rows A^T F_i
     moment = jnp.sum(jnp.cross(r, F_body) + jnp.sum(C * T[:, None, :], axis=2), axis=0)
-    CT = jnp.sum(C[:, :, :, None] * jax.vmap(skew)(T)[:, None, :, :], axis=2)
-    elastic = frames_vjp((F_body, 0.5 * CT))[0]
+    C_skew_T = jnp.sum(C[:, :, :, None] * jax.vmap(skew)(T)[:, None, :, :], axis=2)
+    elastic = frames_vjp((F_body, 0.5 * C_skew_T))[0]
     elastic = elastic + jnp.concatenate([f[6:] for f in forces])
     return jnp.concatenate([jnp.sum(F, axis=0), moment, elastic])
 
