@@ -24,6 +24,7 @@ from .fem import BeamSection as BeamSection  # noqa: E402
 from .mbs import Model as Model  # noqa: E402
 from .settings import disable_compilation_cache as disable_compilation_cache  # noqa: E402
 from .settings import enable_compilation_cache as enable_compilation_cache  # noqa: E402
+from .simulate import compile_ahead as compile_ahead  # noqa: E402
 from .simulate import simulate as simulate  # noqa: E402
 from .solution import Solution as Solution  # noqa: E402
 from .solvers import static_equilibrium as static_equilibrium  # noqa: E402

@@ -7,13 +7,14 @@ import math
 import numbers
 import os
 import warnings
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike
 
+from . import _ahead
 from ._results import SimulationError
 from .mbs import constraints, monitors
 from .mbs.model import Model
@@ -109,6 +110,137 @@ def check_memory(
         )
 
 
+class _Run(NamedTuple):
+    """simulate's arguments, checked: the integrator's arguments before the initial state
+    is made consistent with the constraints."""
+
+    model: Model
+    solver: AbstractIntegrator
+    q0: jax.Array
+    qd0: jax.Array
+    t0: float
+    ts: np.ndarray
+    bounds: jax.Array
+    options: dict  # the integrator's keyword arguments
+
+
+def _prepare(
+    model,
+    t1,
+    *,
+    t0=0.0,
+    y0=None,
+    ts=None,
+    n_save=201,
+    solver=None,
+    max_steps=100_000,
+    deformation_limit=0.5,
+    stiffening_limit=0.05,
+    mode="reverse",
+    dt0=None,
+    adjoint=None,
+    progress=False,
+) -> _Run:
+    """Check simulate's arguments (ValueError naming the one at fault) and derive the
+    integrator's."""
+    if not isinstance(model, Model):
+        raise ValueError(f"simulate: expected a jflex Model, got {type(model).__name__}")
+    solver = default_solver(model) if solver is None else solver
+    check_solver("simulate", solver)
+    check_mode("simulate", mode)
+    t0f, t1f = _real("t0", t0), _real("t1", t1)
+    if not t1f > t0f:
+        raise ValueError(f"simulate: t1 = {t1f} must be greater than t0 = {t0f}")
+    max_steps = _count("max_steps", max_steps)
+    for name, lim in (
+        ("deformation_limit", deformation_limit),
+        ("stiffening_limit", stiffening_limit),
+    ):
+        if lim is not None and not _real(name, lim) > 0.0:
+            raise ValueError(f"simulate: {name} must be positive (or None), got {lim!r}")
+    if dt0 is not None and not _real("dt0", dt0) > 0.0:
+        raise ValueError(f"simulate: dt0 must be positive (or None), got {dt0!r}")
+    n, m = model.n_coords, model.n_constraints
+    if ts is None:
+        n_save = _count("n_save", n_save)
+        check_memory(n_save, n, m, None, 0)  # before the save times themselves
+        ts_np = np.linspace(t0f, t1f, n_save)
+    else:
+        ts_np = np.asarray(ts, dtype=float)
+        if ts_np.ndim != 1 or ts_np.size == 0 or not np.all(np.isfinite(ts_np)):
+            raise ValueError(
+                f"simulate: ts must be a non-empty 1-d array of finite times, got shape "
+                f"{ts_np.shape}" + ("" if np.all(np.isfinite(ts_np)) else " with NaN or inf")
+            )
+    if np.any(np.diff(ts_np) < 0) or ts_np[0] < t0f or ts_np[-1] > t1f:
+        raise ValueError("simulate: ts must be a sorted 1-d array of times within [t0, t1]")
+    jumps = [t for t in model.jump_times() if t0f < t < t1f]
+    if y0 is None:
+        y0 = model.initial_state()
+    try:
+        q0, qd0 = (jnp.asarray(v, dtype=float) for v in y0)
+    except (TypeError, ValueError):
+        raise ValueError(f"simulate: y0 must be a pair (q, qd) of arrays, got {y0!r}") from None
+    if q0.shape != (n,) or qd0.shape != (n,):
+        raise ValueError(
+            f"simulate: y0 must be two arrays of shape ({n},), got {q0.shape}, {qd0.shape}"
+        )
+    for name, v in (("q", q0), ("qd", qd0)):
+        bad = _non_finite(v)
+        if bad is not None:
+            raise ValueError(f"simulate: y0's {name}[{bad[0]}] is {bad[1]}: must be finite")
+    bounds = jnp.asarray([t0f, *jumps, t1f])
+    budget = solver.step_budget(t0f, t1f, ts_np, jumps, m == 0, max_steps)
+    check_memory(ts_np.size, n, m, solver, budget, mode=mode)
+    options = dict(
+        max_steps=budget,
+        limits=(deformation_limit, stiffening_limit),
+        mode=mode,
+        dt0=dt0,
+        adjoint=adjoint,
+        progress=bool(progress),
+    )
+    return _Run(model, solver, q0, qd0, t0f, ts_np, bounds, options)
+
+
+def _lower_ahead(run: _Run) -> bool:
+    """Lower the run's integration and start compiling it in the background (True), unless
+    the integrator is not one compiled call or an argument is traced (False: under jit,
+    vmap or grad the whole caller is one program)."""
+    program = run.solver.program(
+        run.model,
+        jnp.concatenate([run.q0, run.qd0]),
+        jnp.asarray(run.ts),
+        run.bounds,
+        **run.options,
+    )
+    if program is None:
+        return False
+    fn, args = program
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(args)):
+        return False
+    _ahead.compile_in_background(fn.lower(*args))
+    return True
+
+
+def compile_ahead(model: Model, t1: float, **options) -> bool:
+    """Start compiling the time integration of ``simulate(model, t1, **options)``: trace
+    and lower it here, compile it in a background thread and return, so that what runs
+    before that call (e.g. the static equilibrium of its initial state,
+    :func:`jflex.static_equilibrium`) runs while XLA compiles. :func:`simulate` waits for
+    the compile, then runs the compiled program (it compiles its own where the arguments'
+    shapes or options differ).
+
+    `options` are simulate's keyword arguments, checked as simulate checks them (ValueError
+    naming the one at fault); `y0` need only have the initial state's shape (default: the
+    model's own initial state); `throw` is ignored. Returns whether a compile started: not
+    where the integration is not one compiled call
+    (:meth:`jflex.solvers.AbstractIntegrator.program`) or under a JAX transformation.
+    """
+    options.pop("throw", None)
+    return _lower_ahead(_prepare(model, t1, **options))
+
+
 def simulate(
     model: Model,
     t1: float,
@@ -173,72 +305,36 @@ def simulate(
     the solver cannot honour (e.g. `dt0` or `adjoint` with generalized-alpha) raises
     ValueError.
     """
-    if not isinstance(model, Model):
-        raise ValueError(f"simulate: expected a jflex Model, got {type(model).__name__}")
-    solver = default_solver(model) if solver is None else solver
-    check_solver("simulate", solver)
-    check_mode("simulate", mode)
-    t0f, t1f = _real("t0", t0), _real("t1", t1)
-    if not t1f > t0f:
-        raise ValueError(f"simulate: t1 = {t1f} must be greater than t0 = {t0f}")
-    max_steps = _count("max_steps", max_steps)
-    for name, lim in (
-        ("deformation_limit", deformation_limit),
-        ("stiffening_limit", stiffening_limit),
-    ):
-        if lim is not None and not _real(name, lim) > 0.0:
-            raise ValueError(f"simulate: {name} must be positive (or None), got {lim!r}")
-    if dt0 is not None and not _real("dt0", dt0) > 0.0:
-        raise ValueError(f"simulate: dt0 must be positive (or None), got {dt0!r}")
-    n, m = model.n_coords, model.n_constraints
-    if ts is None:
-        n_save = _count("n_save", n_save)
-        check_memory(n_save, n, m, None, 0)  # before the save times themselves
-        ts_np = np.linspace(t0f, t1f, n_save)
-    else:
-        ts_np = np.asarray(ts, dtype=float)
-        if ts_np.ndim != 1 or ts_np.size == 0 or not np.all(np.isfinite(ts_np)):
-            raise ValueError(
-                f"simulate: ts must be a non-empty 1-d array of finite times, got shape "
-                f"{ts_np.shape}" + ("" if np.all(np.isfinite(ts_np)) else " with NaN or inf")
-            )
-    if np.any(np.diff(ts_np) < 0) or ts_np[0] < t0f or ts_np[-1] > t1f:
-        raise ValueError("simulate: ts must be a sorted 1-d array of times within [t0, t1]")
-    jumps = [t for t in model.jump_times() if t0f < t < t1f]
-    if y0 is None:
-        y0 = model.initial_state()
-    try:
-        q0, qd0 = (jnp.asarray(v, dtype=float) for v in y0)
-    except (TypeError, ValueError):
-        raise ValueError(f"simulate: y0 must be a pair (q, qd) of arrays, got {y0!r}") from None
-    if q0.shape != (n,) or qd0.shape != (n,):
-        raise ValueError(
-            f"simulate: y0 must be two arrays of shape ({n},), got {q0.shape}, {qd0.shape}"
-        )
-    for name, v in (("q", q0), ("qd", qd0)):
-        bad = _non_finite(v)
-        if bad is not None:
-            raise ValueError(f"simulate: y0's {name}[{bad[0]}] is {bad[1]}: must be finite")
-    if model.n_constraints:
-        q0, qd0 = constraints.assemble_state(model, q0, qd0, t0f, check=True)
-    bounds = jnp.asarray([t0f, *jumps, t1f])
-    budget = solver.step_budget(t0f, t1f, ts_np, jumps, m == 0, max_steps)
-    check_memory(ts_np.size, n, m, solver, budget, mode=mode)
-    out = solver.integrate(
+    run = _prepare(
         model,
-        jnp.concatenate([q0, qd0]),
-        jnp.asarray(ts_np),
-        bounds,
-        max_steps=budget,
-        limits=(deformation_limit, stiffening_limit),
+        t1,
+        t0=t0,
+        y0=y0,
+        ts=ts,
+        n_save=n_save,
+        solver=solver,
+        max_steps=max_steps,
+        deformation_limit=deformation_limit,
+        stiffening_limit=stiffening_limit,
         mode=mode,
         dt0=dt0,
         adjoint=adjoint,
-        progress=bool(progress),
+        progress=progress,
+    )
+    q0, qd0 = run.q0, run.qd0
+    n = model.n_coords
+    if model.n_constraints:
+        # the time loop compiles in the background while the state is assembled (itself a
+        # compiled program: XLA compiles both at once on two cores)
+        _lower_ahead(run)
+        q0, qd0 = constraints.assemble_state(model, q0, qd0, run.t0, check=True)
+    _ahead.wait()  # a loop compiling ahead (this call's or compile_ahead's) is ready
+    out = run.solver.integrate(
+        model, jnp.concatenate([q0, qd0]), jnp.asarray(run.ts), run.bounds, **run.options
     )
     ys, y_end = out.ys, out.y_end
     sol = Solution(
-        ts=jnp.asarray(ts_np),
+        ts=jnp.asarray(run.ts),
         q=ys[:, :n],
         qd=ys[:, n:],
         q_end=y_end[:n],

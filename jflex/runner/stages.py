@@ -163,13 +163,23 @@ def plan(spec: RunSpec, log: Log = quiet) -> Plan:
 
 
 def build(p: Plan, log: Log = quiet) -> tuple[object, object, dict]:
-    """The model and its initial state; returns (model, y0, timings [s])."""
+    """The model and its initial state; returns (model, y0, timings [s]). The time loop
+    of :func:`simulate` is traced first and compiles in the background while the initial
+    state is found (:func:`jflex.compile_ahead`)."""
+    import jflex
+
     CompileTimer.ensure()
     log(f"{p.stem}: building the model and its initial state")
     t = time.perf_counter()
     model = build_model(p.example, p.overrides, p.example.name)
     timings = {"build_s": time.perf_counter() - t}
     c0 = CompileTimer.total
+    t = time.perf_counter()
+    with Heartbeat(f"{p.stem}: tracing the time loop", enabled=_beating(p)):
+        jflex.compile_ahead(
+            model, p.t1, ts=p.ts, solver=p.solver_obj, progress=p.spec.progress, **p.sim_kw
+        )
+    timings["trace_ahead_s"] = time.perf_counter() - t
     t = time.perf_counter()
     with (
         Heartbeat(f"{p.stem}: initial state", enabled=_beating(p)),
@@ -297,6 +307,7 @@ def run(spec: RunSpec, log: Log | None = None) -> RunResult:
     columns, n_valid, t_out = outputs(p, sol)
     timings = {
         "build_s": t_build["build_s"],
+        "trace_ahead_s": t_build["trace_ahead_s"],
         "initial_state_s": t_build["initial_state_s"],
         **t_sim,
         "initial_state_compile_s": t_build["initial_state_compile_s"],

@@ -75,10 +75,12 @@ def format_run(res: RunResult) -> str:
     else:
         lines.append(f"  result: FAILED: {res.error}")
         lines.append(f"  partial results up to t = {res.t_end:.4g} s; {steps}")
+    compile_s = tm.get("compile_s", 0) + tm.get("initial_state_compile_s", 0)
     lines.append(
-        f"  time: simulate {tm.get('simulate_s', 0):.2f} s (of which JIT compile "
-        f"{tm.get('compile_s', 0):.2f} s), initial state {tm.get('initial_state_s', 0):.2f} s,"
-        f" total {tm.get('total_s', 0):.2f} s"
+        f"  time: total {tm.get('total_s', 0):.2f} s: tracing the time loop "
+        f"{tm.get('trace_ahead_s', 0):.2f} s, initial state {tm.get('initial_state_s', 0):.2f}"
+        f" s, simulate {tm.get('simulate_s', 0):.2f} s; JIT compile {compile_s:.2f} s in all"
+        " (the time loop's in the background)"
     )
     if res.comparison is not None:
         c = res.comparison

@@ -46,7 +46,7 @@ from ..mbs import assemble, constraints
 from ..mbs.monitors import monitor_code
 from . import newton, sparsity
 from ._checks import _values, check_bool, check_choice, check_int, check_real
-from .integrator import AbstractIntegrator, Integration, check_mode
+from .integrator import AbstractIntegrator, check_mode
 
 # memory for the reverse-mode checkpoints of one run: at N = 18 unknowns (3 beam elements)
 # a state is ~4 kB, so every step of a few-thousand-step run is kept and the backward pass
@@ -206,7 +206,7 @@ class GeneralizedAlpha(AbstractIntegrator):
         ckpt = memory_bytes(self, n, m, max_steps, mode)
         return [(ckpt, "generalized-alpha reverse-mode checkpoints", ", or fewer `checkpoints`")]
 
-    def integrate(
+    def program(
         self,
         model,
         y0,
@@ -219,10 +219,11 @@ class GeneralizedAlpha(AbstractIntegrator):
         dt0=None,
         adjoint=None,
         progress=False,
-    ) -> Integration:
-        """See :meth:`AbstractIntegrator.integrate`. `dt0` and `adjoint` are not options of
-        generalized-alpha (its first step is `dt`; `mode` picks its derivative) and raise;
-        `progress` prints the simulated time reached to stderr (at most ~100 lines)."""
+    ):
+        """See :meth:`AbstractIntegrator.program`: the whole run is one compiled loop.
+        `dt0` and `adjoint` are not options of generalized-alpha (its first step is `dt`;
+        `mode` picks its derivative) and raise; `progress` prints the simulated time
+        reached to stderr (at most ~100 lines)."""
         check_mode("GeneralizedAlpha", mode)
         if dt0 is not None:
             raise ValueError(
@@ -234,7 +235,7 @@ class GeneralizedAlpha(AbstractIntegrator):
                 "GeneralizedAlpha: a diffrax adjoint is not an option of generalized-alpha "
                 f"(mode='reverse' or 'forward' picks its derivative), got {adjoint!r}"
             )
-        out = _integrate_jit(
+        return _integrate_jit, (
             model,
             jnp.asarray(y0),
             jnp.asarray(ts),
@@ -246,7 +247,6 @@ class GeneralizedAlpha(AbstractIntegrator):
             mode,
             bool(progress),
         )
-        return Integration(*out)
 
 
 def memory_bytes(method: GeneralizedAlpha, n: int, m: int, max_steps: int, mode="reverse") -> int:

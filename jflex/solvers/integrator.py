@@ -1,15 +1,19 @@
 """The integrator interface: what :func:`jflex.simulate` asks of every time integrator.
 
-An integrator is an :class:`AbstractIntegrator`: it integrates a model over driver
-segments (:meth:`~AbstractIntegrator.integrate`), says how many steps its loop needs
+An integrator is an :class:`AbstractIntegrator`: it names the function that integrates a
+model over driver segments, and its arguments (:meth:`~AbstractIntegrator.program`,
+which :meth:`~AbstractIntegrator.integrate` calls), says how many steps its loop needs
 (:meth:`~AbstractIntegrator.step_budget`) and what memory it takes beside the saved
 trajectory (:meth:`~AbstractIntegrator.memory`). ``simulate`` validates its arguments,
 then calls these three, so a new integrator is a new final subclass and nothing else.
+Where that function is compiled, it can compile ahead of the run
+(:func:`jflex.compile_ahead`).
 """
 
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
 from typing import Literal
 
 import equinox as eqx
@@ -57,7 +61,6 @@ class AbstractIntegrator(eqx.Module):
 
     checkpoints: eqx.AbstractVar[int | None]
 
-    @abc.abstractmethod
     def integrate(
         self,
         model: Model,
@@ -74,7 +77,7 @@ class AbstractIntegrator(eqx.Module):
     ) -> Integration:
         """Integrate from `bounds[0]` to `bounds[-1]` [s], restarting at the interior
         `bounds` (driver rate jumps: the generalized momentum is conserved across them),
-        saving the state at the sorted times `ts` [s].
+        saving the state at the sorted times `ts` [s]: the call of :meth:`program`.
 
         `y0`: the initial (q, qd), consistent with the constraints; `max_steps`: the step
         budget (:meth:`step_budget`); `limits`: (deformation_limit, stiffening_limit) of
@@ -82,6 +85,43 @@ class AbstractIntegrator(eqx.Module):
         differentiation mode (:data:`MODES`); `dt0` [s]: the initial step; `adjoint`: a
         diffrax adjoint overriding `mode`; `progress`: report progress while running.
         An option the integrator cannot honour raises ValueError before compiling.
+        """
+        fn, args = self.program(
+            model,
+            y0,
+            ts,
+            bounds,
+            max_steps=max_steps,
+            limits=limits,
+            mode=mode,
+            dt0=dt0,
+            adjoint=adjoint,
+            progress=progress,
+        )
+        out = fn(*args)
+        return out if isinstance(out, Integration) else Integration(*out)
+
+    @abc.abstractmethod
+    def program(
+        self,
+        model: Model,
+        y0: Float[Array, " 2n"],
+        ts: Float[Array, " T"],
+        bounds: Float[Array, " S"],
+        *,
+        max_steps: int,
+        limits: tuple[float | None, float | None],
+        mode: Mode = "reverse",
+        dt0: float | None = None,
+        adjoint=None,
+        progress: bool = False,
+    ) -> tuple[Callable, tuple]:
+        """What :meth:`integrate` calls, with its arguments (those of :meth:`integrate`):
+        `(fn, args)`, where ``fn(*args)`` returns the :class:`Integration` or its fields
+        as a tuple. Where `fn` is compiled (``jax.jit``, ``equinox.filter_jit``), it can
+        be lowered and compiled ahead of the call (:func:`jflex.compile_ahead`; a closed
+        loop's :func:`jflex.simulate` compiles it while the initial state is assembled).
+        An option the integrator cannot honour raises ValueError here.
         """
 
     @abc.abstractmethod

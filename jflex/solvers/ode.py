@@ -16,7 +16,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from ._checks import check_int, check_real
-from .integrator import AbstractIntegrator, Integration, check_mode
+from .integrator import AbstractIntegrator, check_mode
 
 if TYPE_CHECKING:
     import diffrax
@@ -88,7 +88,7 @@ class AbstractODESolver(AbstractIntegrator):
         """`max_steps`, the budget of each driver segment."""
         return max_steps
 
-    def integrate(
+    def program(
         self,
         model,
         y0,
@@ -101,9 +101,10 @@ class AbstractODESolver(AbstractIntegrator):
         dt0=None,
         adjoint=None,
         progress=False,
-    ) -> Integration:
-        """See :meth:`AbstractIntegrator.integrate`; `adjoint` (a diffrax adjoint) overrides
-        the reverse mode's; `progress`: diffrax's tqdm bar."""
+    ):
+        """See :meth:`AbstractIntegrator.program`: one compiled diffeqsolve, scanned over
+        the driver segments. `adjoint` (a diffrax adjoint) overrides the reverse mode's;
+        `progress`: diffrax's tqdm bar."""
         import diffrax
 
         from . import diffrax_route
@@ -120,7 +121,7 @@ class AbstractODESolver(AbstractIntegrator):
                 if mode == "reverse"
                 else diffrax.ForwardMode()
             )
-        out = diffrax_route._integrate(
+        return diffrax_route._integrate, (
             model,
             jnp.asarray(y0),
             jnp.asarray(ts),
@@ -134,7 +135,6 @@ class AbstractODESolver(AbstractIntegrator):
             adjoint,
             self.baumgarte,
         )
-        return Integration(*out)
 
 
 class Implicit(AbstractODESolver):

@@ -69,10 +69,10 @@ class Euler(AbstractIntegrator):
     def memory(self, n, m, max_steps, mode="reverse"):
         return []
 
-    def integrate(self, model, y0, ts, bounds, *, max_steps, limits, mode="reverse", **kw):
+    def program(self, model, y0, ts, bounds, *, max_steps, limits, mode="reverse", **kw):
         assert bounds.shape == (2,), "no driver jumps"
         n_steps = int(round(float(bounds[1] - bounds[0]) / self.dt))
-        return _euler(model, y0, ts, bounds[0], self.dt, n_steps)
+        return _euler, (model, y0, ts, bounds[0], self.dt, n_steps)
 
 
 @eqx.filter_jit
@@ -206,7 +206,7 @@ def test_generalized_alpha_progress(capsys):
 
 def test_the_interface_is_abstract():
     assert inspect.isabstract(AbstractIntegrator)
-    assert AbstractIntegrator.__abstractmethods__ == {"integrate", "step_budget", "memory"}
+    assert AbstractIntegrator.__abstractmethods__ == {"program", "step_budget", "memory"}
 
 
 def test_the_implicit_routes_chord_builds_the_same_matrix_and_trajectory(monkeypatch):

@@ -1,0 +1,54 @@
+"""Compiling a lowered program in a background thread while the caller goes on.
+
+XLA releases Python's global lock while it compiles, so one program can compile on one
+core while the caller traces, compiles or runs others on the other: e.g. the time loop
+compiles while the static equilibrium or the consistent initial state is found
+(:func:`jflex.compile_ahead`). A lowered program's executable is kept by JAX's caches,
+so the caller's own later call of the same function with arguments of the same shapes
+finds it compiled, as long as it waits for the compile (:func:`wait`) instead of
+starting a second one.
+"""
+
+from __future__ import annotations
+
+import threading
+from concurrent.futures import Future, ThreadPoolExecutor
+
+_lock = threading.Lock()
+_pool: ThreadPoolExecutor | None = None
+_pending: list[Future] = []
+
+
+def _executor() -> ThreadPoolExecutor:
+    global _pool
+    if _pool is None:
+        # one background compile at a time: with the caller's thread, two cores busy
+        _pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="jflex-compile")
+    return _pool
+
+
+def compile_in_background(lowered) -> Future:
+    """Start `lowered.compile()` (a ``jax.stages.Lowered``) in the background thread and
+    return its future; :func:`wait` waits for it."""
+    with _lock:
+        future = _executor().submit(lowered.compile)
+        _pending.append(future)
+    return future
+
+
+def pending() -> int:
+    """How many background compiles have not finished."""
+    with _lock:
+        return sum(not f.done() for f in _pending)
+
+
+def wait() -> None:
+    """Wait for every background compile started so far. A compile that failed is left
+    to fail again, with its error, where the program is called."""
+    with _lock:
+        futures, _pending[:] = list(_pending), []
+    for f in futures:
+        f.exception()  # waits; the caller's own call reports any error
+
+
+__all__ = ["compile_in_background", "pending", "wait"]
