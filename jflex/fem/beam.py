@@ -29,7 +29,7 @@ from .._math import mm, rot_123
 from . import ffr, kinematics, operators, structured
 from .operators import PointOperators, point_operators
 from .quadrature import gauss_legendre
-from .reference import kept_dofs
+from .reference import kept_dofs, spread
 from .section import BeamSection, check_positive
 from .shape import N_ELEM_DOF, N_NODE_DOF, centerline_derivatives
 
@@ -255,11 +255,14 @@ class Beam(eqx.Module):
 
     def nodal(self, q_f: Float[Array, " nf"]) -> Float[Array, "nn 6"]:
         """All nodal coordinates ``q_n = B2 q_f`` as (n_nodes, 6)."""
-        return _gather_padded(q_f, self.coordinate_map).reshape(self.n_nodes, N_NODE_DOF)
+        q_n = spread(q_f, self.kept, N_NODE_DOF * self.n_nodes)
+        return q_n.reshape(self.n_nodes, N_NODE_DOF)
 
     def element_dofs(self, q_f: Float[Array, " nf"]) -> Float[Array, "ne 12"]:
-        """The 12 nodal coordinates of every element (ne, 12)."""
-        return _gather_padded(q_f, self.element_map)
+        """The 12 nodal coordinates of every element (ne, 12): nodes e and e + 1 (slices,
+        which XLA fuses, where a gather is a kernel of its own)."""
+        q_n = self.nodal(q_f)
+        return jnp.concatenate([q_n[:-1], q_n[1:]], axis=1)
 
     def operators(self) -> PointOperators:
         """The mass points' positions as quadratics in the element coordinates
@@ -337,14 +340,14 @@ class Beam(eqx.Module):
         coordinates (12,), length, the shape rows and their slopes (4, 12) there (from
         constants: the point is fixed), and its undeformed x plus the foreshortening."""
         e, xi = self.locate(x_fraction)
-        d = _gather_padded(q_f, self.element_map[e])
+        d = self.nodal(q_f)[e : e + 2].reshape(N_ELEM_DOF)
         l = self.element_lengths()[e]
         S0, S1, _ = centerline_derivatives(xi, l)
         x = self.element_starts()[e] + xi * l
         if self.formulation == "nonlinear":
             x = x + kinematics.partial_shortening(d, l, xi)
             if e > 0:
-                before = _gather_padded(q_f, self.element_map[:e])  # (e, 12)
+                before = self.element_dofs(q_f)[:e]  # (e, 12)
                 G = self.element_shortening()[:e]
                 x = x - 0.5 * jnp.einsum("ea,eab,eb->", before, G, before)
         return d, l, S0, S1, x

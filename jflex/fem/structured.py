@@ -27,6 +27,7 @@ from jaxtyping import Array, Float
 
 from .._math import mm
 from .ffr import BodyInertia
+from .reference import take
 from .shape import N_ELEM_DOF
 
 if TYPE_CHECKING:
@@ -35,18 +36,33 @@ if TYPE_CHECKING:
 _EX = np.array([1.0, 0.0, 0.0])
 
 
+def _node_sums(v):
+    """Element vectors (..., ne, 12) summed at their nodes: (..., nn * 6), node by node.
+    Element e holds nodes e and e + 1, so the sum is two shifted pads (which XLA fuses,
+    where a scatter-add, and its transpose's gather, are kernels of their own)."""
+    lead = [(0, 0)] * (v.ndim - 2)
+    half = N_ELEM_DOF // 2
+    first = jnp.pad(v[..., :half], lead + [(0, 1), (0, 0)])  # element e's first node: e
+    second = jnp.pad(v[..., half:], lead + [(1, 0), (0, 0)])  # its second node: e + 1
+    return (first + second).reshape(v.shape[:-2] + (-1,))
+
+
 def scatter(beam: Beam, v):
     """Sum element vectors (..., ne, 12) into the elastic coordinates: (..., nf)."""
-    nf = beam.n_coords
-    full = jnp.zeros(v.shape[:-2] + (nf + 1,), dtype=v.dtype)
-    return full.at[..., beam.element_map].add(v)[..., :nf]  # slot nf: the fixed coordinates
+    return take(_node_sums(v), beam.kept)
 
 
 def _rows(beam: Beam, v):
     """Element vectors (ne, 12) as rows of an (ne, nf) matrix (row e = E_e^T v_e)."""
-    ne, nf = beam.n_elements, beam.n_coords
-    full = jnp.zeros((ne, nf + 1), dtype=v.dtype)
-    return full.at[np.arange(ne)[:, None], beam.element_map].add(v)[:, :nf]
+    ne, half = beam.n_elements, N_ELEM_DOF // 2
+
+    def block_diagonal(x):  # (ne, 6) -> (ne, ne * 6): x_e in columns 6e..6e+5 of row e
+        wide = jnp.pad(x, [(0, 0), (0, ne * half)]).reshape(-1)[: ne * ne * half]
+        return wide.reshape(ne, ne * half)
+
+    first = jnp.pad(block_diagonal(v[:, :half]), [(0, 0), (0, half)])
+    second = jnp.pad(block_diagonal(v[:, half:]), [(0, 0), (half, 0)])
+    return take(first + second, beam.kept)
 
 
 def _scatter_blocks(beam: Beam, D):
