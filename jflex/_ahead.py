@@ -5,8 +5,9 @@ core while the caller traces, compiles or runs others on the other: e.g. the tim
 compiles while the static equilibrium or the consistent initial state is found
 (:func:`jflex.compile_ahead`). A lowered program's executable is kept by JAX's caches,
 so the caller's own later call of the same function with arguments of the same shapes
-finds it compiled, as long as it waits for the compile (:func:`wait`) instead of
-starting a second one.
+finds it compiled, as long as it waits for that compile (:func:`wait`) instead of
+starting a second one. One compile runs at a time; a process exits only after the one
+running has finished (queued ones are dropped by :func:`cancel`).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ def _executor() -> ThreadPoolExecutor:
 
 def compile_in_background(lowered) -> Future:
     """Start `lowered.compile()` (a ``jax.stages.Lowered``) in the background thread and
-    return its future; :func:`wait` waits for it."""
+    return its future."""
     with _lock:
         future = _executor().submit(lowered.compile)
         _pending.append(future)
@@ -39,16 +40,32 @@ def compile_in_background(lowered) -> Future:
 def pending() -> int:
     """How many background compiles have not finished."""
     with _lock:
-        return sum(not f.done() for f in _pending)
+        _pending[:] = [f for f in _pending if not f.done()]
+        return len(_pending)
 
 
-def wait() -> None:
-    """Wait for every background compile started so far. A compile that failed is left
-    to fail again, with its error, where the program is called."""
+def wait(future: Future | None = None) -> None:
+    """Wait for `future` (None: every background compile started so far). A compile that
+    failed is left to fail again, with its error, where the program is called."""
     with _lock:
-        futures, _pending[:] = list(_pending), []
+        if future is None:
+            futures, _pending[:] = list(_pending), []
+        else:
+            futures = [future]
+            _pending[:] = [f for f in _pending if f is not future]
     for f in futures:
         f.exception()  # waits; the caller's own call reports any error
 
 
-__all__ = ["compile_in_background", "pending", "wait"]
+def cancel(future: Future | None = None) -> None:
+    """Drop `future` (None: every one) from the compiles to wait for, cancelling it if it
+    has not started (a running compile finishes in the background): for a caller whose
+    run ends before the program it compiles."""
+    with _lock:
+        futures = list(_pending) if future is None else [future]
+        _pending[:] = [f for f in _pending if f not in futures]
+    for f in futures:
+        f.cancel()
+
+
+__all__ = ["cancel", "compile_in_background", "pending", "wait"]

@@ -242,3 +242,16 @@ def backends_started() -> bool:
             "emitters (set JFLEX_XLA_FUSION_EMITTERS=1 to choose that and silence this warning)",
         ) from None
     return bool(started())
+
+
+def tracing() -> bool:
+    """Whether a JAX transformation (jit, vmap, grad) is tracing the caller; True where jax
+    no longer says (``jax._src.core.trace_state_clean``): a caller that would compile on
+    its own then does not."""
+    try:
+        from jax._src import core
+
+        clean = core.trace_state_clean
+    except (ImportError, AttributeError):
+        return True
+    return not clean()

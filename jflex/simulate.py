@@ -7,6 +7,7 @@ import math
 import numbers
 import os
 import warnings
+from concurrent.futures import Future
 from typing import TYPE_CHECKING, NamedTuple
 
 import jax
@@ -14,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike
 
-from . import _ahead
+from . import _ahead, _internals
 from ._results import SimulationError
 from .mbs import constraints, monitors
 from .mbs.model import Model
@@ -203,24 +204,23 @@ def _prepare(
     return _Run(model, solver, q0, qd0, t0f, ts_np, bounds, options)
 
 
-def _lower_ahead(run: _Run) -> bool:
-    """Lower the run's integration and start compiling it in the background (True), unless
-    the integrator is not one compiled call or an argument is traced (False: under jit,
-    vmap or grad the whole caller is one program)."""
-    program = run.solver.program(
+def _lower_ahead(run: _Run) -> Future | None:
+    """Lower the run's integration and start compiling it in the background; returns the
+    compile's future, or None where the integrator's function is not compiled or a JAX
+    transformation traces the caller (then the whole caller is one program)."""
+    fn, args = run.solver.program(
         run.model,
         jnp.concatenate([run.q0, run.qd0]),
         jnp.asarray(run.ts),
         run.bounds,
         **run.options,
     )
-    if program is None:
-        return False
-    fn, args = program
+    lower = getattr(fn, "lower", None)
+    if lower is None or _internals.tracing():
+        return None
     if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(args)):
-        return False
-    _ahead.compile_in_background(fn.lower(*args))
-    return True
+        return None
+    return _ahead.compile_in_background(lower(*args))
 
 
 def compile_ahead(model: Model, t1: float, **options) -> bool:
@@ -228,17 +228,18 @@ def compile_ahead(model: Model, t1: float, **options) -> bool:
     and lower it here, compile it in a background thread and return, so that what runs
     before that call (e.g. the static equilibrium of its initial state,
     :func:`jflex.static_equilibrium`) runs while XLA compiles. :func:`simulate` waits for
-    the compile, then runs the compiled program (it compiles its own where the arguments'
-    shapes or options differ).
+    the compile, then runs the compiled program.
 
     `options` are simulate's keyword arguments, checked as simulate checks them (ValueError
-    naming the one at fault); `y0` need only have the initial state's shape (default: the
-    model's own initial state); `throw` is ignored. Returns whether a compile started: not
-    where the integration is not one compiled call
-    (:meth:`jflex.solvers.AbstractIntegrator.program`) or under a JAX transformation.
+    naming the one at fault); `throw` is ignored. The call of simulate finds the compiled
+    program where it gets the same model object, options, and a `y0` of the same shapes
+    (default: the model's own initial state); otherwise it compiles its own, after this
+    one. Returns whether a compile started: not where the integrator's function is not
+    compiled (:meth:`jflex.solvers.AbstractIntegrator.program`) or under a JAX
+    transformation. A process exits only after a compile it started has finished.
     """
     options.pop("throw", None)
-    return _lower_ahead(_prepare(model, t1, **options))
+    return _lower_ahead(_prepare(model, t1, **options)) is not None
 
 
 def simulate(
@@ -323,12 +324,19 @@ def simulate(
     )
     q0, qd0 = run.q0, run.qd0
     n = model.n_coords
+    # the time loop compiles in the background while a closed loop's state is assembled
+    # (itself a compiled program: XLA compiles both at once on two cores); where a compile
+    # is pending (compile_ahead), this call waits for its own program's instead of
+    # compiling it a second time
+    ahead = _lower_ahead(run) if model.n_constraints or _ahead.pending() else None
     if model.n_constraints:
-        # the time loop compiles in the background while the state is assembled (itself a
-        # compiled program: XLA compiles both at once on two cores)
-        _lower_ahead(run)
-        q0, qd0 = constraints.assemble_state(model, q0, qd0, run.t0, check=True)
-    _ahead.wait()  # a loop compiling ahead (this call's or compile_ahead's) is ready
+        try:
+            q0, qd0 = constraints.assemble_state(model, q0, qd0, run.t0, check=True)
+        except BaseException:
+            _ahead.cancel(ahead)  # no later call waits for a loop that does not run
+            raise
+    if ahead is not None:
+        _ahead.wait(ahead)
     out = run.solver.integrate(
         model, jnp.concatenate([q0, qd0]), jnp.asarray(run.ts), run.bounds, **run.options
     )

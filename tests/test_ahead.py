@@ -16,7 +16,7 @@ from loops import four_bar
 import jflex
 from jflex import _ahead
 from jflex.examples import spin_up_beam
-from jflex.solvers import GeneralizedAlpha
+from jflex.solvers import AbstractIntegrator, GeneralizedAlpha
 
 _EVENTS: list[tuple[str, str, str]] = []  # (event, program, thread)
 
@@ -25,7 +25,12 @@ def _listen(event, duration, **kwargs):
     _EVENTS.append((event, kwargs.get("fun_name", ""), threading.current_thread().name))
 
 
-monitoring.register_event_duration_secs_listener(_listen)
+@pytest.fixture(autouse=True, scope="module")
+def _listening():
+    monitoring.register_event_duration_secs_listener(_listen)
+    yield
+    monitoring.unregister_event_duration_listener(_listen)
+
 
 SOLVER = GeneralizedAlpha(dt=0.01)
 T1 = 0.2
@@ -118,4 +123,71 @@ def test_traced_arguments_compile_nothing_ahead():
         return E
 
     jax.jit(f)(7e10)
+    assert started == [False] and _ahead.pending() == 0
+
+
+def test_a_queued_compile_can_be_cancelled():
+    release = threading.Event()
+
+    class Blocking:
+        def compile(self):
+            release.wait(10.0)
+
+    running = _ahead.compile_in_background(Blocking())
+    queued = _ahead.compile_in_background(Blocking())
+    _ahead.cancel(queued)
+    assert queued.cancelled() and _ahead.pending() == 1
+    release.set()
+    _ahead.wait()
+    assert running.done() and _ahead.pending() == 0
+
+
+def test_compile_ahead_of_a_closed_loop_lowers_its_loop_once():
+    model = four_bar()
+    _EVENTS.clear()
+    assert jflex.compile_ahead(model, T1, solver=SOLVER, n_save=21)
+    sol = jflex.simulate(model, T1, solver=SOLVER, n_save=21)
+    assert sol.ok and _lowerings(_loop_events()) == 1
+
+
+def test_an_assembly_error_leaves_no_compile_to_wait_for():
+    model = four_bar(offset=1.0)  # the loop cannot close
+    with pytest.raises(ValueError, match="start is not assemblable: joint 'C'"):
+        jflex.simulate(model, T1, solver=SOLVER, n_save=11)
+    assert _ahead.pending() == 0
+
+
+class _Uncompiled(AbstractIntegrator):
+    """Generalized-alpha behind a plain Python function: nothing to lower ahead."""
+
+    inner: GeneralizedAlpha
+    checkpoints: int | None
+
+    def program(self, model, y0, ts, bounds, **options):
+        fn, args = self.inner.program(model, y0, ts, bounds, **options)
+        return (lambda *a: fn(*a)), args
+
+    def step_budget(self, *args):
+        return self.inner.step_budget(*args)
+
+    def memory(self, *args, **kwargs):
+        return self.inner.memory(*args, **kwargs)
+
+
+def test_an_integrator_without_a_compiled_function_runs_without_compiling_ahead():
+    model, solver = four_bar(), _Uncompiled(inner=SOLVER, checkpoints=None)
+    assert jflex.compile_ahead(model, T1, solver=solver, n_save=11) is False
+    sol = jflex.simulate(model, T1, solver=solver, n_save=11)
+    ref = jflex.simulate(model, T1, solver=SOLVER, n_save=11)
+    np.testing.assert_array_equal(np.asarray(sol.q), np.asarray(ref.q))
+
+
+def test_nothing_compiles_ahead_inside_a_jax_transformation():
+    model, started = spin_up_beam(n_elements=1), []
+
+    def f(x):  # concrete model and options, but the caller is traced
+        started.append(jflex.compile_ahead(model, T1, solver=SOLVER, n_save=11))
+        return x
+
+    jax.jit(f)(1.0)
     assert started == [False] and _ahead.pending() == 0

@@ -269,12 +269,14 @@ def test_run_console_script(run_dir):
     assert s["solver"]["method"] == "generalized-alpha rho_inf 0.8, h 0.01 s"
     assert s["stats"]["num_steps"] == 50
     assert s["timings"]["simulate_s"] > 0
+    assert s["timings"]["trace_ahead_s"] > 0  # the time loop, traced before the start
     m = s["comparison"]["columns"]["tip_transverse"]
     assert s["reference"] == "spinup_flexible.csv" and m["rmse"] < 1e-4
     with np.load(out / "spin-up.npz") as z:
         assert z["q"].shape[0] == 51 and "out_tip_axial" in z
     assert "vs reference spinup_flexible.csv" in proc.stdout
     assert "tip_transverse: peak" in proc.stdout
+    assert re.search(r"time: total [0-9.]+ s: tracing the time loop [0-9.]+ s", proc.stdout)
     assert "simulating" in proc.stderr
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import equinox._errors
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from jax._src.interpreters import mlir
@@ -328,3 +329,17 @@ def test_both_emitters_give_the_same_trajectory(tmp_path):
     scale = np.max(np.abs(q_ours))
     assert scale > 1e-3  # the tip has moved [m]
     np.testing.assert_allclose(q_ours, q_theirs, rtol=0, atol=1e-12 * scale)
+
+
+def test_tracing_says_whether_a_transformation_traces_the_caller():
+    seen = []
+
+    def f(x):
+        seen.append(_internals.tracing())
+        return x
+
+    assert _internals.tracing() is False
+    jax.jit(f)(1.0)
+    jax.grad(f)(1.0)
+    jax.vmap(f)(jnp.ones(2))
+    assert seen == [True, True, True]

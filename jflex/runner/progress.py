@@ -22,6 +22,7 @@ class CompileTimer:
     total = 0.0
     _registered = False
     _lock = threading.Lock()
+    _total_lock = threading.Lock()
 
     @classmethod
     def ensure(cls):
@@ -33,8 +34,9 @@ class CompileTimer:
                 import jax.monitoring
 
                 def listener(event, duration, **kwargs):
-                    if event in cls.EVENTS:
-                        cls.total += float(duration)
+                    if event in cls.EVENTS:  # also from jflex's background compile thread
+                        with cls._total_lock:
+                            cls.total += float(duration)
 
                 jax.monitoring.register_event_duration_secs_listener(listener)
             except Exception:  # older/newer JAX without these hooks: report no compile time

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jflex import _ahead
 from jflex import results as R
 
 from .failures import out_of_memory_as_error
@@ -173,19 +174,23 @@ def build(p: Plan, log: Log = quiet) -> tuple[object, object, dict]:
     t = time.perf_counter()
     model = build_model(p.example, p.overrides, p.example.name)
     timings = {"build_s": time.perf_counter() - t}
-    c0 = CompileTimer.total
     t = time.perf_counter()
     with Heartbeat(f"{p.stem}: tracing the time loop", enabled=_beating(p)):
         jflex.compile_ahead(
             model, p.t1, ts=p.ts, solver=p.solver_obj, progress=p.spec.progress, **p.sim_kw
         )
     timings["trace_ahead_s"] = time.perf_counter() - t
+    c0 = CompileTimer.total
     t = time.perf_counter()
-    with (
-        Heartbeat(f"{p.stem}: initial state", enabled=_beating(p)),
-        out_of_memory_as_error(model, "the initial state"),
-    ):
-        y0 = p.example.initial_state(model)
+    try:
+        with (
+            Heartbeat(f"{p.stem}: initial state", enabled=_beating(p)),
+            out_of_memory_as_error(model, "the initial state"),
+        ):
+            y0 = p.example.initial_state(model)
+    except BaseException:
+        _ahead.cancel()  # the loop compiling ahead will not run
+        raise
     timings["initial_state_s"] = time.perf_counter() - t
     timings["initial_state_compile_s"] = CompileTimer.total - c0
     return model, y0, timings

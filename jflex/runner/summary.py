@@ -80,7 +80,7 @@ def format_run(res: RunResult) -> str:
         f"  time: total {tm.get('total_s', 0):.2f} s: tracing the time loop "
         f"{tm.get('trace_ahead_s', 0):.2f} s, initial state {tm.get('initial_state_s', 0):.2f}"
         f" s, simulate {tm.get('simulate_s', 0):.2f} s; JIT compile {compile_s:.2f} s in all"
-        " (the time loop's in the background)"
+        " (the time loop's XLA compile in the background)"
     )
     if res.comparison is not None:
         c = res.comparison

@@ -5,8 +5,9 @@ model over driver segments, and its arguments (:meth:`~AbstractIntegrator.progra
 which :meth:`~AbstractIntegrator.integrate` calls), says how many steps its loop needs
 (:meth:`~AbstractIntegrator.step_budget`) and what memory it takes beside the saved
 trajectory (:meth:`~AbstractIntegrator.memory`). ``simulate`` validates its arguments,
-then calls these three, so a new integrator is a new final subclass and nothing else.
-Where that function is compiled, it can compile ahead of the run
+then calls these (and, to compile ahead, :meth:`~AbstractIntegrator.program` itself), so a
+new integrator is a new final subclass and nothing else. Where that function is compiled
+(it has ``lower``: ``jax.jit``, ``equinox.filter_jit``), it can compile ahead of the run
 (:func:`jflex.compile_ahead`).
 """
 
