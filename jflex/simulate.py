@@ -208,6 +208,8 @@ def _lower_ahead(run: _Run) -> Future | None:
     """Lower the run's integration and start compiling it in the background; returns the
     compile's future, or None where the integrator's function is not compiled or a JAX
     transformation traces the caller (then the whole caller is one program)."""
+    if _internals.tracing():  # traced arguments, or concrete ones under jit
+        return None
     fn, args = run.solver.program(
         run.model,
         jnp.concatenate([run.q0, run.qd0]),
@@ -216,11 +218,7 @@ def _lower_ahead(run: _Run) -> Future | None:
         **run.options,
     )
     lower = getattr(fn, "lower", None)
-    if lower is None or _internals.tracing():
-        return None
-    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(args)):
-        return None
-    return _ahead.compile_in_background(lower(*args))
+    return None if lower is None else _ahead.compile_in_background(lower(*args))
 
 
 def compile_ahead(model: Model, t1: float, **options) -> bool:
@@ -333,7 +331,8 @@ def simulate(
         try:
             q0, qd0 = constraints.assemble_state(model, q0, qd0, run.t0, check=True)
         except BaseException:
-            _ahead.cancel(ahead)  # no later call waits for a loop that does not run
+            if ahead is not None:  # no later call waits for a loop that does not run
+                _ahead.cancel(ahead)
             raise
     if ahead is not None:
         _ahead.wait(ahead)

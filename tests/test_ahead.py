@@ -155,6 +155,19 @@ def test_an_assembly_error_leaves_no_compile_to_wait_for():
     with pytest.raises(ValueError, match="start is not assemblable: joint 'C'"):
         jflex.simulate(model, T1, solver=SOLVER, n_save=11)
     assert _ahead.pending() == 0
+    # nor does it drop another program's compile where its own loop was not lowered
+    release = threading.Event()
+
+    class Blocking:
+        def compile(self):
+            release.wait(10.0)
+
+    other = _ahead.compile_in_background(Blocking())
+    with pytest.raises(ValueError, match="start is not assemblable: joint 'C'"):
+        jflex.simulate(model, T1, solver=_Uncompiled(inner=SOLVER, checkpoints=None))
+    assert _ahead.pending() == 1 and not other.cancelled()
+    release.set()
+    _ahead.wait()
 
 
 class _Uncompiled(AbstractIntegrator):
