@@ -38,7 +38,18 @@ from .shape import static_rows
 if TYPE_CHECKING:
     from .beam import Beam
 
-__all__ = ["PointOperators", "element_shortening", "element_stiffness", "point_operators"]
+__all__ = [
+    "BENDING",
+    "PointOperators",
+    "element_shortening",
+    "element_stiffness",
+    "point_operators",
+]
+
+
+# an element's bending coordinates (v, theta_z, then w, theta_y, of both nodes): the
+# foreshortening (v'^2 + w'^2) / 2 depends on these alone
+BENDING = np.array([1, 5, 7, 11, 2, 4, 8, 10])
 
 
 class PointOperators(eqx.Module):
@@ -51,6 +62,9 @@ class PointOperators(eqx.Module):
       to its Gauss point g.
     - `element_shortening`: G_e [1/m] (ne, 12, 12), over the whole element.
     - `masses`: point masses [kg] (ne, P).
+    - `bending_shortening`, `bending_element_shortening`: G_g and G_e on the bending
+      coordinates :data:`BENDING` only (ne, ng, 8, 8) and (ne, 8, 8), the only ones the
+      foreshortening depends on (the rest of G is zero).
     """
 
     positions: Float[Array, "ne P 3"]
@@ -58,6 +72,8 @@ class PointOperators(eqx.Module):
     shortening: Float[Array, "ne ng 12 12"]
     element_shortening: Float[Array, "ne 12 12"]
     masses: Float[Array, "ne P"]
+    bending_shortening: Float[Array, "ne ng 8 8"]
+    bending_element_shortening: Float[Array, "ne 8 8"]
 
 
 def _gram(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -145,4 +161,13 @@ def point_operators(beam: Beam) -> PointOperators:
     G = _shortening_matrices(xg, l)
     Ge = element_shortening(beam)
     masses = beam.point_masses().reshape(ne, -1)
-    return PointOperators(X.reshape(ne, ng * ns, 3), L.reshape(ne, ng * ns, 3, 12), G, Ge, masses)
+    b = BENDING
+    return PointOperators(
+        X.reshape(ne, ng * ns, 3),
+        L.reshape(ne, ng * ns, 3, 12),
+        G,
+        Ge,
+        masses,
+        G[:, :, b[:, None], b[None, :]],
+        Ge[:, b[:, None], b[None, :]],
+    )

@@ -25,10 +25,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._math import mm
+from .._math import mm, skew
 from .ffr import BodyInertia
-from .reference import take
-from .shape import N_ELEM_DOF
+from .operators import BENDING
+from .reference import spread, take
+from .shape import N_ELEM_DOF, N_NODE_DOF
 
 if TYPE_CHECKING:
     from .beam import Beam
@@ -202,16 +203,34 @@ def terms(
     return inert, jnp.concatenate([Qr, Qt, Qf])
 
 
-def _transpose(beam: Beam, jac: _LocalJacobian, sigma, y):
-    """``sum_p N_p^T y_p`` (nf,) for body-frame point vectors y (ne, Pe, 3), with N_p of the
-    module docstring: the element sums scattered, plus ``C^T z`` (z_e = sum_p y_p[x]) as
-    ``sum_e' E_e'^T sigma_e' sum_{e > e'} z_e``: O(nf), no prefix matrix."""
-    f = jac.transpose(y)
-    if beam.formulation == "nonlinear":
-        z = jnp.sum(y[..., 0], axis=1)
-        after = jnp.sum(z) - jnp.cumsum(z)
-        f = f + sigma * after[:, None]
-    return scatter(beam, f)
+# the exclusive prefix sums over a beam's elements as one product with a constant matrix
+# up to this many elements (a cumsum is several reduce-window kernels on CPU)
+_PREFIX_BY_PRODUCT = 256
+
+
+def _before(x):
+    """``sum_{e' < e} x_e'`` along axis 0 of x (ne, ...)."""
+    ne = x.shape[0]
+    if ne > _PREFIX_BY_PRODUCT:
+        return jnp.cumsum(x, axis=0) - x
+    lower = jnp.asarray(np.tril(np.ones((ne, ne)), -1), dtype=x.dtype)
+    return jnp.tensordot(lower, x, axes=1)
+
+
+def _after(x):
+    """``sum_{e' > e} x_e'`` along axis 0 of x (ne, ...)."""
+    ne = x.shape[0]
+    if ne > _PREFIX_BY_PRODUCT:
+        return jnp.sum(x, axis=0, keepdims=True) - jnp.cumsum(x, axis=0)
+    upper = jnp.asarray(np.triu(np.ones((ne, ne)), 1), dtype=x.dtype)
+    return jnp.tensordot(upper, x, axes=1)
+
+
+def _element_rows(beam: Beam, *vectors):
+    """Element coordinates of several vectors (nf,) at once: (k, ne, 12)."""
+    q_n = spread(jnp.stack(vectors), beam.kept, N_NODE_DOF * beam.n_nodes)
+    q_n = q_n.reshape(len(vectors), beam.n_nodes, N_NODE_DOF)
+    return jnp.concatenate([q_n[:, :-1], q_n[:, 1:]], axis=2)
 
 
 def inertial_force(
@@ -230,30 +249,74 @@ def inertial_force(
     the quasi-velocity v = [R_dot, omega, q_f_dot] and its rate v_dot = [R_ddot, alpha,
     q_f_ddot]. The same sums as :func:`terms` (equal to round-off, tested) at O(nf) work:
     no (nf, nf) matrix is formed, which is what a residual evaluated at every Newton
-    iteration needs."""
-    omega, q_f_dot = v[3:6], v[6:]
-    R_ddot, alpha, q_f_ddot = v_dot[:3], v_dot[3:6], v_dot[6:]
-    u, jac, ud, udd, w, sigma = _point_data(beam, q_f, q_f_dot)
-    d2 = beam.element_dofs(q_f_ddot)
-    acc = jac.apply(d2)
-    if beam.formulation == "nonlinear":
-        s = jnp.sum(sigma * d2, axis=1)
-        acc = acc + (jnp.cumsum(s) - s)[:, None, None] * _EX[None, None, :]
-    om, al = jnp.broadcast_to(omega, u.shape), jnp.broadcast_to(alpha, u.shape)
-    a = (
-        mm(A.T, R_ddot - gravity)[None, None, :]
-        + jnp.cross(al, u)
-        + jnp.cross(om, jnp.cross(om, u))
-        + 2.0 * jnp.cross(om, ud)
-        + udd
-        + acc
-    )
+    iteration needs. Each product with an operator stays one batched matrix-vector
+    product (XLA's CPU batched matrix products of a few columns measured slower than as
+    many of those), the foreshortening's on the bending coordinates alone, and the sums
+    over the elements before or after each one are products with a constant triangular
+    matrix, four and two of them at once."""
+    omega = v[3:6]
+    R_ddot, alpha = v_dot[:3], v_dot[3:6]
+    ops = beam.operators()
+    w, L = ops.masses, ops.linear
+    ne, n_points = w.shape
+    d, dd, d2 = _element_rows(beam, q_f, v[6:], v_dot[6:])  # (ne, 12) each
+    apply = lambda x: jnp.einsum("epia,ea->epi", L, x)
+    u, ud, acc = ops.positions + apply(d), apply(dd), apply(d2)
+    udd = jnp.zeros_like(u)
+    nonlinear = beam.formulation == "nonlinear"
+    if nonlinear:
+        # the foreshortening (x component) of u, its rate, its second-order rate and of
+        # N_p q_f_ddot: within the element up to the Gauss point, plus before the element
+        ng = ops.shortening.shape[1]
+        b = BENDING
+        G, Ge = ops.bending_shortening, ops.bending_element_shortening  # (ne, [ng,] 8, 8)
+        d, dd, d2 = d[:, b], dd[:, b], d2[:, b]
+        G_d = jnp.einsum("egab,eb->ega", G, d)  # (ne, ng, 8)
+        G_dd = jnp.einsum("egab,eb->ega", G, dd)
+        Ge_d = jnp.einsum("eab,eb->ea", Ge, d)  # (ne, 8)
+        Ge_dd = jnp.einsum("eab,eb->ea", Ge, dd)
+        widen = jnp.asarray(np.eye(N_ELEM_DOF)[b])  # (8, 12): back to all 12
+        sigma = -Ge_d @ widen  # d(shortening of the element) / d d_e
+
+        def forms(g_d, g_dd, x, xd, x2):
+            return jnp.stack(
+                [
+                    -0.5 * jnp.sum(x * g_d, axis=-1),
+                    -jnp.sum(xd * g_d, axis=-1),
+                    -jnp.sum(xd * g_dd, axis=-1),
+                    -jnp.sum(x2 * g_d, axis=-1),
+                ],
+                axis=-1,
+            )
+
+        whole = forms(Ge_d, Ge_dd, d, dd, d2)  # (ne, 4)
+        inside = forms(G_d, G_dd, d[:, None], dd[:, None], d2[:, None])  # (ne, ng, 4)
+        x_part = jnp.repeat(inside + _before(whole)[:, None, :], n_points // ng, axis=1)
+        u = u.at[..., 0].add(x_part[..., 0])
+        ud = ud.at[..., 0].add(x_part[..., 1])
+        udd = udd.at[..., 0].set(x_part[..., 2])
+        acc = acc.at[..., 0].add(x_part[..., 3])
+    # alpha x u + omega x (omega x u) + 2 omega x udot as 3 x 3 maps of the points, term by
+    # term (one fused kernel; a cross product of point arrays is a concatenation of its own)
+    W = skew(omega)
+    rate, coriolis = skew(alpha) + mm(W, W), 2.0 * W
+    a = mm(A.T, R_ddot - gravity)[None, None, :] + udd + acc
+    for j in range(3):
+        a = a + u[..., j : j + 1] * rate[None, None, :, j]
+        a = a + ud[..., j : j + 1] * coriolis[None, None, :, j]
     wa = w[..., None] * a
     f_r = mm(A, jnp.sum(wa, axis=(0, 1)))
     f_t = jnp.sum(jnp.cross(u, wa), axis=(0, 1))
-    f_f = _transpose(beam, jac, sigma, wa)
-    mff_qd = _transpose(beam, jac, sigma, w[..., None] * ud)
-    return jnp.concatenate([f_r, f_t, f_f]), mff_qd
+    # sum_p N_p^T y_p for y = w a (the force) and y = w u_dot (M_ff q_f_dot): the local
+    # Jacobian's sums, plus C^T z (z_e = sum_p y_p[x]) as sigma_e sum_{e' > e} z_e'
+    jac = _LocalJacobian(L, G_d @ widen if nonlinear else None)
+    wud = w[..., None] * ud
+    F = [jac.transpose(wa), jac.transpose(wud)]
+    if nonlinear:
+        z = jnp.stack([jnp.sum(wa[..., 0], axis=1), jnp.sum(wud[..., 0], axis=1)], axis=1)
+        after = _after(z)  # (ne, 2)
+        F = [F[0] + sigma * after[:, :1], F[1] + sigma * after[:, 1:]]
+    return jnp.concatenate([f_r, f_t, scatter(beam, F[0])]), scatter(beam, F[1])
 
 
 def quadratic_velocity(A: Float[Array, "3 3"], qv_body: Float[Array, " n"]) -> Float[Array, " n"]:

@@ -11,7 +11,7 @@ import pytest
 from helpers import rel_err, terms_by_points, two_section_beam
 
 from jflex._math import rotvec
-from jflex.fem import ffr
+from jflex.fem import ffr, structured
 from jflex.fem.structured import quadratic_velocity
 
 FIELDS = ("mass", "first_moment", "inertia", "Nbar", "M_tf", "M_ff")
@@ -91,3 +91,14 @@ def test_elastic_force_equals_stiffness_matrix():
     assert rel_err(beam.elastic_force(q), K @ q) < 1e-14
     kept = beam.with_stiffness()
     assert rel_err(kept.elastic_force(q), K @ q) < 1e-14
+
+
+@pytest.mark.parametrize("ne", [7, 300])
+def test_sums_before_and_after_each_element(ne):
+    """The prefix sums of the matrix-free force: by a triangular product up to 256
+    elements, by cumsum above; both against NumPy's cumsum."""
+    x = np.random.default_rng(2).normal(size=(ne, 3))
+    before = np.cumsum(x, axis=0) - x
+    after = np.sum(x, axis=0) - np.cumsum(x, axis=0)
+    assert np.abs(np.asarray(structured._before(jnp.asarray(x))) - before).max() < 1e-12
+    assert np.abs(np.asarray(structured._after(jnp.asarray(x))) - after).max() < 1e-12

@@ -12,6 +12,7 @@ from helpers import THIN_SECTION, fat_section, rel_err, two_section_beam
 
 from jflex._math import axis_angle, rot_123, skew, vee
 from jflex.fem import Beam, kinematics
+from jflex.fem.operators import BENDING
 from jflex.fem.quadrature import gauss_legendre
 
 THIN = THIN_SECTION
@@ -100,6 +101,26 @@ def test_element_shortening_is_the_consistent_geometric_stiffness():
             flip = np.array([1.0, sgn, 1.0, sgn])  # theta_y = -w'
             ref[np.ix_(idx, idx)] = kg * np.outer(flip, flip)
         np.testing.assert_allclose(Ge[e], ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
+
+
+def test_the_foreshortening_acts_on_the_bending_coordinates_alone():
+    """G_g and G_e are zero outside the rows and columns of BENDING (v'^2 + w'^2 involves
+    no axial or twist coordinate), so their (8, 8) blocks give the same quadratic forms."""
+    beam = _beam()
+    ops = eqx.filter_jit(lambda b: b.operators())(beam)
+    others = np.setdiff1d(np.arange(12), BENDING)
+    for full, block in (
+        (ops.shortening, ops.bending_shortening),
+        (ops.element_shortening, ops.bending_element_shortening),
+    ):
+        full, block = np.asarray(full), np.asarray(block)
+        assert np.all(full[..., others, :] == 0.0) and np.all(full[..., :, others] == 0.0)
+        assert np.abs(full).max() > 0.0
+        d = np.random.default_rng(5).normal(size=(full.shape[0], 12))
+        lead = "eg" if full.ndim == 4 else "e"
+        forms = np.einsum(f"ea,{lead}ab,eb->{lead}", d, full, d)
+        db = d[:, BENDING]
+        assert rel_err(np.einsum(f"ea,{lead}ab,eb->{lead}", db, block, db), forms) < 1e-14
 
 
 def test_kept_operators_give_the_same_terms_and_gradients():
