@@ -90,6 +90,11 @@ class GeneralizedAlpha(AbstractIntegrator):
       Reverse mode refines that matrix at every step, and a fresher one needs fewer
       refinements: a limit trades N + 1 residuals per rebuild in the forward run for
       fewer refinements in jax.grad.
+    - `newton_rate_steps`: how many steps in a row may stop Newton at its first correction
+      where the contraction rate that the same matrix was measured to give in the step
+      before says the error left is below the tolerance (with no evaluation at the
+      corrected point; Hairer & Wanner, Solving ODEs II, IV.8); then a step measures the
+      rate again from two corrections. 0: every step tests its own corrections only.
     - `newton_matrix`: how Newton's iteration matrix is built: "dense" (one residual
       evaluation per column), "grouped" (columns grouped by the model's coupling
       structure, :mod:`jflex.solvers.sparsity`: about 18 evaluations plus the border,
@@ -132,6 +137,7 @@ class GeneralizedAlpha(AbstractIntegrator):
     newton_atol: float = eqx.field(default=1e-8, converter=_array)
     newton_max_steps: int = eqx.field(static=True, default=25)
     newton_max_age: int = eqx.field(static=True, default=100)
+    newton_rate_steps: int = eqx.field(static=True, default=4)
     derivative_solve: str = eqx.field(static=True, default="refined")
     checkpoints: int | None = eqx.field(static=True, default=None)
     extrapolate: bool = eqx.field(static=True, default=True)
@@ -154,6 +160,7 @@ class GeneralizedAlpha(AbstractIntegrator):
         check_real(self, "newton_atol")
         check_int(self, "newton_max_steps")
         check_int(self, "newton_max_age")
+        check_int(self, "newton_rate_steps", low=0)
         check_choice(self, "derivative_solve", ("refined", "exact"))
         check_int(self, "checkpoints", none=True)
         check_bool(self, "extrapolate")
@@ -346,11 +353,11 @@ def _inner_frames(model) -> bool:
     return any(b.frame_nodes() for b in model.bodies)
 
 
-def _newton(x0, J0inv, p, method, active=True, coloring=None, batched=False, stale=None):
+def _newton(x0, J0inv, p, method, active=True, coloring=None, batched=False, stale=None, rate=None):
     """:func:`jflex.solvers.newton.newton` on the step residual ``_residual(., p, method)``
     with the method's tolerances, from J0inv, rebuilt first where `stale` (None: where it
-    is not finite). Returns (x, Jinv, converged, residual evaluations, non-finite start,
-    built)."""
+    is not finite), whose contraction rate was measured as `rate` (None: unknown).
+    Returns (x, Jinv, converged, residual evaluations, non-finite start, built, rate)."""
     return newton.newton(
         lambda x_: _residual(x_, p, method),
         x0,
@@ -362,6 +369,7 @@ def _newton(x0, J0inv, p, method, active=True, coloring=None, batched=False, sta
         coloring=coloring,
         batched=batched,
         stale=stale,
+        rate=rate,
     )
 
 
@@ -595,6 +603,7 @@ def integrate(
         evals=izero,
         built=jnp.asarray(False),
         non_finite=jnp.asarray(False),
+        rate=jnp.asarray(jnp.inf, dtype=y0.dtype),
     )
     carry0 = dict(
         t=t0,
@@ -610,6 +619,8 @@ def integrate(
         evals=izero,
         init=jnp.asarray(True),
         age=izero,  # steps solved with the current iteration matrix
+        rate=jnp.asarray(jnp.inf, dtype=y0.dtype),  # its contraction rate, last measured
+        trusted=izero,  # steps in a row solved with no new measurement of that rate
         calm=izero,  # fixed steps: steps accepted since the step was last halved or doubled
         halved=izero,  # fixed steps: failed steps repeated at half the step
         pending=pending0,
@@ -631,8 +642,14 @@ def integrate(
         x_n = jnp.concatenate([c["state"][2], c["state"][4]])
         x0 = x_n + h_eff * c["x_rate"]
         p = _no_grad((model, c["state"], h_eff, t1))
-        x, J_new, ok, evals, bad, built = _newton(
-            *_no_grad((x0, Jinv)), p, _no_grad(method), active, groups, batched, ~reuse
+        # the rate measured in the step before holds for the same matrix at the same step
+        # (an adaptive step's new size changes the contraction)
+        same_step = jnp.abs(h_eff - c["h_last"]) <= 1e-9 * c["h_last"]
+        trust = reuse & (c["trusted"] < method.newton_rate_steps) & same_step
+        rate = jnp.where(trust, c["rate"], jnp.inf)
+        x0, Jinv, rate = _no_grad((x0, Jinv, rate))
+        x, J_new, ok, evals, bad, built, rate = _newton(
+            x0, Jinv, p, _no_grad(method), active, groups, batched, ~reuse, rate
         )
         return dict(
             valid=active,
@@ -645,6 +662,7 @@ def integrate(
             evals=evals,
             built=built,
             non_finite=bad,
+            rate=rate,
         )
 
     def finish(c):
@@ -747,6 +765,11 @@ def integrate(
             accepted=c["accepted"] + (accept & ~init).astype(izero.dtype),
             rejected=c["rejected"] + (valid & ~accept).astype(izero.dtype),
             age=age,
+            rate=jnp.where(valid, pd["rate"], c["rate"]),
+            # one evaluation: the step measured no rate (none is measured from one correction)
+            trusted=jnp.where(
+                valid, jnp.where(pd["evals"] == 1, c["trusted"] + 1, 0), c["trusted"]
+            ),
             calm=jnp.where(valid, calm, c["calm"]),
             halved=c["halved"] + (valid & retry).astype(izero.dtype),
         )

@@ -44,12 +44,14 @@ def newton(
     stop_by_rate: bool = True,
     batched: bool = False,
     stale=None,
+    rate=None,
 ):
     """Solve F(x) = 0 from x0 by Newton with the iteration matrix J0inv reused
     while it contracts well (refreshed otherwise). Returns (x, Jinv, converged,
     residual evaluations, non-finite start: not converged and the residual at x0 was NaN
-    or infinite, built: whether the matrix was rebuilt); with `active` False, (x0, J0inv,
-    True, 0, False, False) without iterating.
+    or infinite, built: whether the matrix was rebuilt, rate: the contraction rate of the
+    returned matrix, last measured, inf if never); with `active` False, (x0, J0inv, True,
+    0, False, False, rate) without iterating.
 
     Every iteration evaluates the residual once, at one point: the Newton iterate, or,
     while the matrix is refreshed, the iterate moved along one coordinate (one column of
@@ -59,7 +61,12 @@ def newton(
     correction is below ``atol + rtol |x|`` (elementwise), or once the linear contraction
     of the last two corrections says the error left is (`stop_by_rate`; otherwise the
     last correction itself, leaving an error of about its size times the contraction
-    rate), or after `max_steps` updates. A correction from a reused matrix that is not
+    rate), or after `max_steps` updates. `rate` (with `stop_by_rate`): the contraction
+    rate that J0inv was last measured to give (e.g. in the step before; None or inf:
+    unknown), which lets the first correction stop Newton where that rate says the error
+    it leaves is below the tolerance, with no evaluation at its result (Hairer & Wanner,
+    Solving ODEs II, IV.8: the first iteration's test uses the previous step's rate). A
+    correction from a reused matrix that is not
     smaller than the one before is not taken: the matrix is rebuilt at the iterate.
     `stale` (bool): build the matrix first; None: where J0inv is not all finite (e.g.
     full of NaN: no matrix yet; a flag spares that test of N^2 numbers). A J0inv reused
@@ -83,6 +90,7 @@ def newton(
             active=active,
             stop_by_rate=stop_by_rate,
             stale=stale,
+            rate=rate,
         )
     N = x0.shape[0]
     eye = jnp.eye(N, dtype=x0.dtype)
@@ -127,7 +135,7 @@ def newton(
         # impulsive start, taking it throws the iterate away faster than fresh matrices
         # bring it back); the matrix is rebuilt at the iterate, which stays
         diverging = update & ~finished & ~(size < c["size_prev"])
-        done = update & ~diverging & _converged(size, c["size_prev"], stop_by_rate)
+        done = update & ~diverging & _converged(size, c["size_prev"], stop_by_rate, c["rate"])
         # a stale matrix that contracts slowly (or diverges) is refreshed
         refresh = jnp.where(
             update, ((size > 0.25 * c["size_prev"]) | diverging) & ~done, c["refresh"] & ~start
@@ -143,6 +151,7 @@ def newton(
             done=done,
             refresh=refresh,
             built=c["built"] | finished,
+            rate=_measured(start, update, size, c["size_prev"], c["rate"]),
             # the residual at the start x0 (the first evaluation) is NaN or infinite: the
             # model itself is, at this step's time and predicted state
             bad_start=jnp.where(c["evals"] == 0, ~jnp.all(jnp.isfinite(Fp)), c["bad_start"]),
@@ -153,26 +162,36 @@ def newton(
         J0inv,
         active,
         stale,
+        rate,
         F0=jnp.zeros(N, dtype=x0.dtype),
         col=jnp.asarray(-1),
     )
     return _outcome(jax.lax.while_loop(cond, body, init))
 
 
-def _converged(size, size_prev, stop_by_rate):
+def _converged(size, size_prev, stop_by_rate, prior):
     """Newton's stop: the correction's scaled size is below 1, or, contracting linearly at
-    the rate of the last two corrections (same matrix), the error it leaves is (or the
-    size is not finite: a failure, which the caller sees in x)."""
-    rate = size / size_prev
+    the rate of the last two corrections (same matrix; at the first, the `prior` rate
+    measured with it before), the error it leaves is (or the size is not finite: a
+    failure, which the caller sees in x)."""
+    rate = jnp.where(jnp.isfinite(size_prev), size / size_prev, prior)
     left = size * rate / jnp.where(rate < 1.0, 1.0 - rate, 1.0)
-    by_rate = stop_by_rate & jnp.isfinite(size_prev) & (rate < 1.0) & (left < 1.0)
+    by_rate = stop_by_rate & jnp.isfinite(rate) & (rate < 1.0) & (left < 1.0)
     return (size < 1.0) | by_rate | ~jnp.isfinite(size)
 
 
-def _carry0(x0, J0inv, active, stale, **extra):
+def _measured(new_matrix, update, size, size_prev, rate):
+    """The contraction rate of the matrix after an iteration: unknown (inf) for a new
+    one, the ratio of the last two corrections where both came from it, else as was."""
+    rate = jnp.where(update & jnp.isfinite(size_prev), size / size_prev, rate)
+    return jnp.where(new_matrix, jnp.inf, rate)
+
+
+def _carry0(x0, J0inv, active, stale, rate, **extra):
     """The loop's first carry: no update yet, the matrix to build if `stale` (None: if
-    J0inv is not all finite)."""
+    J0inv is not all finite), its contraction `rate` (None: unknown)."""
     stale = ~jnp.all(jnp.isfinite(J0inv)) if stale is None else jnp.asarray(stale)
+    rate = jnp.asarray(jnp.inf if rate is None else rate, dtype=x0.dtype)
     return dict(
         x=x0,
         Jinv=J0inv,
@@ -183,19 +202,20 @@ def _carry0(x0, J0inv, active, stale, **extra):
         refresh=stale,
         built=jnp.asarray(False),
         bad_start=jnp.asarray(False),
+        rate=jnp.where(stale, jnp.inf, rate),
         **extra,
     )
 
 
 def _outcome(out):
-    """(x, Jinv, converged, residual evaluations, non-finite start, built) of the final
-    carry."""
+    """(x, Jinv, converged, residual evaluations, non-finite start, built, rate) of the
+    final carry."""
     x = out["x"]
     ok = out["done"] & jnp.all(jnp.isfinite(x))
-    return x, out["Jinv"], ok, out["evals"], out["bad_start"] & ~ok, out["built"]
+    return x, out["Jinv"], ok, out["evals"], out["bad_start"] & ~ok, out["built"], out["rate"]
 
 
-def _newton_batched(F, x0, J0inv, *, atol, rtol, max_steps, active, stop_by_rate, stale):
+def _newton_batched(F, x0, J0inv, *, atol, rtol, max_steps, active, stop_by_rate, stale, rate):
     """:func:`newton` with the matrix built in one iteration from the vmapped residual.
     Every iteration evaluates F at the iterate and takes a Newton update; where the matrix
     is to be refreshed, it is first rebuilt at the iterate (N more evaluations, counted).
@@ -222,7 +242,8 @@ def _newton_batched(F, x0, J0inv, *, atol, rtol, max_steps, active, stop_by_rate
         size = jnp.max(jnp.abs(dx) / (atol + rtol * jnp.abs(x_new)))
         size_prev = jnp.where(fresh, jnp.inf, c["size_prev"])
         diverging = ~fresh & ~(size < size_prev)
-        done = ~diverging & _converged(size, size_prev, stop_by_rate)
+        prior = jnp.where(fresh, jnp.inf, c["rate"])
+        done = ~diverging & _converged(size, size_prev, stop_by_rate, prior)
         return dict(
             x=jnp.where(diverging, x, x_new),
             Jinv=Jinv,
@@ -232,10 +253,11 @@ def _newton_batched(F, x0, J0inv, *, atol, rtol, max_steps, active, stop_by_rate
             done=done,
             refresh=((size > 0.25 * size_prev) | diverging) & ~done,
             built=c["built"] | fresh,
+            rate=_measured(fresh, True, size, size_prev, prior),
             bad_start=jnp.where(c["evals"] == 0, ~jnp.all(jnp.isfinite(Fx)), c["bad_start"]),
         )
 
-    return _outcome(jax.lax.while_loop(cond, body, _carry0(x0, J0inv, active, stale)))
+    return _outcome(jax.lax.while_loop(cond, body, _carry0(x0, J0inv, active, stale, rate)))
 
 
 def _inverse(J):

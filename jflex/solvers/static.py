@@ -40,7 +40,7 @@ def _root(model, t, y0, *, atol, rtol, max_steps):
         lambda x: jax.lax.stop_gradient(x) if eqx.is_inexact_array(x) else x, (model, t, y0)
     )
     nan = jnp.full((y0.size, y0.size), jnp.nan, dtype=y0.dtype)
-    y, _, ok, _, _, _ = newton(
+    y, _, ok, _, _, _, _ = newton(
         lambda y_: _forces_at_rest(y_, model, t),
         y0,
         nan,

@@ -198,13 +198,13 @@ def test_newton_root_matches_exact_newton(model, y0):
         exact = exact - jnp.linalg.solve(jax.jacfwd(F)(exact), F(exact))
     assert float(jnp.max(jnp.abs(F(exact)))) < 1e-9
     x0 = jnp.concatenate([qdd, lam])
-    x, Jinv, ok, _, _, _ = ga._newton(x0, jnp.full((x0.size,) * 2, jnp.nan), p, method)
+    x, Jinv, ok, _, _, _, _ = ga._newton(x0, jnp.full((x0.size,) * 2, jnp.nan), p, method)
     assert bool(ok)
     np.testing.assert_allclose(x, exact, rtol=1e-7, atol=1e-7)
     J0 = jax.jacfwd(F)(x0)
     # forward differences: round-off of the 1/(beta h^2)-scaled constraint rows, ~1e-7
     assert float(jnp.linalg.norm(jnp.linalg.inv(Jinv) - J0) / jnp.linalg.norm(J0)) < 1e-6
-    x2, _, ok2, evals, _, _ = ga._newton(x, Jinv, p, method)
+    x2, _, ok2, evals, _, _, _ = ga._newton(x, Jinv, p, method)
     assert bool(ok2) and int(evals) == 1
     np.testing.assert_allclose(x2, exact, rtol=1e-7, atol=1e-7)
 
@@ -221,12 +221,15 @@ def test_newton_start_and_matrix_age_change_results_only_within_tolerance():
       rebuild, of which 8 are due in 800 steps less those that fall on a rebuild Newton
       makes anyway (measured 6: 1619 -> 1661, N = 6), and no more than those 8: the age
       restarts at every rebuild (Newton's `built` flag; without it, every step after the
-      100th would rebuild)."""
+      100th would rebuild).
+    Each step tests its own corrections (newton_rate_steps=0): the rate carried from the
+    step before would mix its savings into these counts (its own test follows)."""
     model = jflex.examples.spin_up_beam(n_elements=1)
+    own = dict(dt=1e-2, newton_rate_steps=0)
     configs = {
-        "default": GA(dt=1e-2),
-        "extrapolated": GA(dt=1e-2, newton_max_age=10**9),
-        "last step": GA(dt=1e-2, newton_max_age=10**9, extrapolate=False),
+        "default": GA(**own),
+        "extrapolated": GA(**own, newton_max_age=10**9),
+        "last step": GA(**own, newton_max_age=10**9, extrapolate=False),
     }
     runs = {k: jflex.simulate(model, 8.0, n_save=81, solver=s) for k, s in configs.items()}
     for k in ("extrapolated", "last step"):
@@ -238,6 +241,26 @@ def test_newton_start_and_matrix_age_change_results_only_within_tolerance():
     assert evals["default"] <= evals["extrapolated"] + 8 * (N + 1), evals
     with pytest.raises(ValueError, match="newton_max_age"):
         GA(newton_max_age=0)
+
+
+def test_the_rate_from_the_step_before_saves_evaluations_within_tolerance():
+    """The same spin-up (800 steps): letting up to k steps in a row stop Newton at the
+    first correction by the rate measured before (newton_rate_steps, default 4) saves
+    evaluations (measured 1661 -> 1499 for k = 1, 1393 for k = 4: two a step become fewer
+    than 1.8) and keeps the trajectory of every step testing its own corrections to the
+    Newton tolerance (measured 5e-10 m against the 1e-7 that test allows)."""
+    model = jflex.examples.spin_up_beam(n_elements=1)
+    runs = {
+        k: jflex.simulate(model, 8.0, n_save=81, solver=GA(dt=1e-2, newton_rate_steps=k))
+        for k in (0, 1, 4)
+    }
+    evals = {k: int(r.stats["num_residual_evaluations"]) for k, r in runs.items()}
+    assert evals[4] < evals[1] < evals[0] and evals[4] < 0.9 * evals[0], evals
+    for k in (1, 4):
+        np.testing.assert_allclose(runs[k].q, runs[0].q, rtol=0, atol=1e-7)
+    assert GA().newton_rate_steps == 4
+    with pytest.raises(ValueError, match="newton_rate_steps"):
+        GA(newton_rate_steps=-1)
 
 
 def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one():

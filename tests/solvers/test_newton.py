@@ -138,3 +138,35 @@ def test_frames_model_runs_the_batched_build_with_the_dense_runs_steps():
     assert abs(evals[1] - evals[0]) <= 0.1 * evals[0], evals
     scale = float(jnp.max(jnp.abs(d.q)))
     assert float(jnp.max(jnp.abs(b.q - d.q))) < 1e-8 * scale
+
+
+def test_a_measured_rate_stops_newton_at_its_first_correction():
+    """On A x = b with the iteration matrix (0.99 A)^-1 the error contracts by exactly
+    1 / 0.99 - 1 (0.0101) a correction. From x = 0 the first correction is about 10 tolerances: alone it does not
+    stop Newton, which measures the rate from the next one (0.01, to the tolerance's
+    weighting of |x|). Given that rate, the first correction stops it (10 x 0.01 / 0.99
+    tolerances left) after one evaluation, at a point that is within the tolerance of the
+    root; a pessimistic rate (0.5) does not; a rebuilt matrix forgets the rate."""
+    rng = np.random.default_rng(4)
+    R = rng.normal(size=(_N, _N))
+    A = jnp.asarray(R @ R.T / _N + 2.0 * np.eye(_N))
+    root = jnp.asarray(rng.uniform(0.5, 1.0, size=_N))
+    F = lambda x: A @ x - A @ root
+    P = jnp.linalg.inv(0.99 * A)
+    tol = 0.05
+
+    def solve(rate, stale=False):
+        kw = dict(atol=tol, rtol=tol, max_steps=10, stale=stale, rate=rate)
+        return newton.newton(F, jnp.zeros(_N), P, **kw)
+
+    x, _, ok, evals, _, built, rate = solve(None)
+    assert bool(ok) and int(evals) == 2 and not bool(built)
+    assert 0.005 < float(rate) < 0.02, float(rate)
+    x1, _, ok1, evals1, _, _, rate1 = solve(rate)
+    assert bool(ok1) and int(evals1) == 1
+    assert float(rate1) == float(rate)  # nothing new measured: the rate is handed back
+    assert np.all(np.abs(x1 - root) <= tol * (1.0 + np.abs(root)))
+    np.testing.assert_allclose(x1, root / 0.99, rtol=1e-12)  # the first correction itself
+    assert int(solve(jnp.asarray(0.5))[3]) == 2
+    rebuilt = solve(rate, stale=True)  # the new matrix is the exact inverse: rate ~ 0
+    assert bool(rebuilt[5]) and int(rebuilt[3]) > _N
