@@ -63,7 +63,7 @@ class Beam(eqx.Module):
       ``"linear"`` drops it.
     - `rotary_inertia`: True = Rayleigh beam (rotary inertia of the bending sections);
       False = Euler-Bernoulli (no bending rotary inertia; torsional inertia kept). Section
-      integrals use the 4-point rule (+-a, 0), (0, +-b), exact for both.
+      integrals use a 3-point rule, exact for both (:func:`jflex.fem.kinematics.section_points`).
     - `quadrature_order`: Gauss points per element along x (6 integrates every term exactly).
     - `element_fractions`: element lengths as fractions of L (default uniform; static).
     - `damping_mass`, `damping_stiffness`: Rayleigh damping ``-(a M_ff + b K_f) q_f_dot``.

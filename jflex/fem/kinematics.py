@@ -21,7 +21,10 @@ from .quadrature import gauss_legendre
 from .section import BeamSection
 from .shape import centerline_derivatives
 
-__all__ = ["partial_shortening", "point_position", "section_points"]
+__all__ = ["N_SECTION_POINTS", "partial_shortening", "point_position", "section_points"]
+
+# the points of the section rule (:func:`section_points`)
+N_SECTION_POINTS = 3
 
 # inner rule for the partial foreshortening integral: integrand degree 4 -> 3 points exact
 _INNER_XI, _INNER_W = gauss_legendre(3)
@@ -47,14 +50,19 @@ def partial_shortening(
     return -0.5 * l * xi * jnp.sum(_INNER_W * vals)
 
 
-def section_points(section: BeamSection) -> tuple[Float[Array, "4 2"], Float[Array, "4"]]:
-    """Offsets (y, z) [m] (4, 2) and area fractions (4,) of the section rule: the points
-    (+-a, 0), (0, +-b) with a = sqrt(2 Iz / A), b = sqrt(2 Iy / A), a quarter each."""
+def section_points(section: BeamSection) -> tuple[Float[Array, "3 2"], Float[Array, "3"]]:
+    """Offsets (y, z) [m] (3, 2) and area fractions (3,) of the section rule: the points
+    (a cos t, b sin t) at t = 0, 2 pi / 3, 4 pi / 3 with a = sqrt(2 Iz / A), b = sqrt(2 Iy
+    / A), a third each. It integrates 1, y, z, y^2, z^2 and yz over the section exactly
+    (A, 0, 0, Iz, Iy, 0 on the principal axes), which is all a point's position, affine
+    in (y, z), puts into the inertia terms (quadratic in it); three points are the fewest
+    that do, and every mass-point sum costs in proportion to them."""
     a = jnp.sqrt(2.0 * section.Iz / section.A)
     b = jnp.sqrt(2.0 * section.Iy / section.A)
     z = jnp.zeros_like(a)
-    yz = jnp.stack([jnp.stack([a, z]), jnp.stack([-a, z]), jnp.stack([z, b]), jnp.stack([z, -b])])
-    return yz, jnp.full(4, 0.25)
+    s = 0.5 * np.sqrt(3.0)
+    yz = jnp.stack([jnp.stack([a, z]), jnp.stack([-0.5 * a, s * b]), jnp.stack([-0.5 * a, -s * b])])
+    return yz, jnp.full(N_SECTION_POINTS, 1.0 / N_SECTION_POINTS)
 
 
 def point_position(

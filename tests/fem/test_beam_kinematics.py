@@ -3,7 +3,6 @@ rigid displacement fields, foreshortening of prescribed shapes equals its analyt
 across element boundaries, markers, and the reference conditions' bookkeeping."""
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -11,6 +10,7 @@ from helpers import fat_beam, fat_section, inertia0, points, points_loop, rel_er
 
 from jflex._math import rot_123, rotvec, skew
 from jflex.fem import Beam, BeamSection
+from jflex.fem.kinematics import N_SECTION_POINTS as NS
 
 FRACTIONS = (0.0, 0.1, 0.23, 0.5, 0.61, 0.77, 0.9, 1.0)  # nodes and points inside elements
 
@@ -112,7 +112,7 @@ def test_rigid_nodal_motion_gives_rigid_field(seed):
     # Euler-Bernoulli drops the sections' tilt: only the centre line stays rigid
     eb = fat_beam(3, formulation="linear", rotary_inertia=False)
     u_eb = np.asarray(points_loop(eb, _rigid_nodal(eb, alpha, c))) - X
-    mean = lambda p: p.reshape(-1, 4, 3).mean(1)
+    mean = lambda p: p.reshape(-1, NS, 3).mean(1)
     assert rel_err(mean(u_eb), mean(c + np.cross(alpha, X))) < 1e-14
     assert rel_err(u_eb, c + np.cross(alpha, X)) > 1e-3  # control: the sections differ
 
@@ -127,8 +127,8 @@ def test_foreshortening_is_second_order_of_a_rigid_rotation(axis):
     alpha = 1e-2 * np.asarray(axis) / np.linalg.norm(axis)
     X = np.asarray(points_loop(beam, np.zeros((beam.n_nodes, 6))))
     u = np.asarray(points_loop(beam, _rigid_nodal(beam, alpha, np.zeros(3)))) - X
-    u_c = u.reshape(-1, 4, 3).mean(1)  # centre line at the Gauss points
-    x = X.reshape(-1, 4, 3).mean(1)[:, 0]
+    u_c = u.reshape(-1, NS, 3).mean(1)  # centre line at the Gauss points
+    x = X.reshape(-1, NS, 3).mean(1)[:, 0]
     exact = (np.asarray(rotvec(jnp.asarray(alpha))) @ np.stack([x, 0 * x, 0 * x]))[0] - x
     second = -(alpha[1] ** 2 + alpha[2] ** 2) * x / 2
     # u is a difference of positions O(1): round-off 1e-15 absolute (u_s itself ~1e-4)
@@ -184,8 +184,8 @@ def test_foreshortening_of_prescribed_shapes(name):
     assert rel_err(u[:, 0] - x, _shortening(x, cv, cw)) < 1e-13
     assert rel_err(u[:, 1:], np.stack([P.polyval(x, cv), P.polyval(x, cw)], 1)) < 1e-14
     # at the Gauss points, from the mass points (section means: the tilts cancel)
-    X = np.asarray(points(beam, jnp.zeros(beam.n_coords))).reshape(-1, 4, 3).mean(1)
-    ug = np.asarray(points(beam, q)).reshape(-1, 4, 3).mean(1) - X
+    X = np.asarray(points(beam, jnp.zeros(beam.n_coords))).reshape(-1, NS, 3).mean(1)
+    ug = np.asarray(points(beam, q)).reshape(-1, NS, 3).mean(1) - X
     assert rel_err(ug[:, 0], _shortening(X[:, 0], cv, cw)) < 1e-13
     # accumulated shortening of the preceding elements (paper Fig. 2)
     starts = _node_x(beam)[:-1]
@@ -249,16 +249,21 @@ def test_reference_conditions_keep_the_right_coordinates():
 
 
 def test_point_masses_and_section_points():
-    """Mass points: Gauss weights times rho A l, split over 4 section points at (+-a, 0),
-    (0, +-b) with a^2 = 2 Iz / A, b^2 = 2 Iy / A, reproducing A, Iz and Iy exactly."""
+    """Mass points: Gauss weights times rho A l, split over 3 section points (a cos t,
+    b sin t), t = 0, 2 pi / 3, 4 pi / 3, with a^2 = 2 Iz / A, b^2 = 2 Iy / A: the rule
+    integrates 1, y, z, y^2, z^2 and yz exactly (A, 0, 0, Iz, Iy, 0), all that the
+    inertia terms take from a section (they are quadratic in the point's (y, z))."""
     beam = fat_beam(3)
     w = np.asarray(beam.point_masses())
     X = np.asarray(points(beam, jnp.zeros(beam.n_coords)))
     s = fat_section()
-    assert w.shape == (3 * 6 * 4,) and np.all(w > 0)
+    assert w.shape == (3 * 6 * NS,) and np.all(w > 0)
     assert abs(w.sum() / float(s.rho * s.A * 1.3) - 1) < 1e-14
     rho = float(s.rho)
     np.testing.assert_allclose(w @ X[:, 1] ** 2, rho * float(s.Iz) * 1.3, rtol=1e-14)
     np.testing.assert_allclose(w @ X[:, 2] ** 2, rho * float(s.Iy) * 1.3, rtol=1e-14)
-    np.testing.assert_allclose(w @ (X[:, 1] * X[:, 2]), 0.0, atol=1e-16)  # principal axes
-    assert np.all(jax.device_get(X[:, 1] * X[:, 2]) == 0)
+    scale = float(s.rho * s.A * 1.3) * np.abs(X[:, 1:]).max() ** 2
+    np.testing.assert_allclose(w @ (X[:, 1] * X[:, 2]), 0.0, atol=1e-15 * scale)  # principal
+    for k in (1, 2):  # the section's centroid: the offsets cancel at every Gauss point
+        per_gauss = (w * X[:, k]).reshape(-1, NS).sum(1)
+        assert np.abs(per_gauss).max() < 1e-15 * np.abs(w * X[:, k]).max() * NS

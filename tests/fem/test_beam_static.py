@@ -12,6 +12,7 @@ import pytest
 from helpers import fat_beam, fat_section, rel_err
 
 from jflex.fem import Beam, BeamSection
+from jflex.fem.kinematics import N_SECTION_POINTS as NS
 
 # A unit-scaled section (E I ~ 1) with Iy != Iz and J != Iy + Iz, so that swapping bending
 # planes or using the polar moment for torsion is seen.
@@ -55,11 +56,11 @@ class Static:
         return np.asarray(self.beam.nodal(jnp.asarray(q)))
 
     def centerline(self, q):
-        """(x, displacement (k, 3)) at every Gauss point: the mean over the 4 section points
+        """(x, displacement (k, 3)) at every Gauss point: the mean over the section points
         (their offsets cancel) of `points`, which is exactly linear in q_f here."""
         ne = self.beam.n_elements
-        d = np.einsum("pia,a->pi", self.N, q).reshape(ne, -1, 4, 3).mean(2).reshape(-1, 3)
-        return self.X.reshape(ne, -1, 4, 3).mean(2)[..., 0].ravel(), d
+        d = np.einsum("pia,a->pi", self.N, q).reshape(ne, -1, NS, 3).mean(2).reshape(-1, 3)
+        return self.X.reshape(ne, -1, NS, 3).mean(2)[..., 0].ravel(), d
 
 
 @eqx.filter_jit

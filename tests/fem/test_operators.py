@@ -46,7 +46,7 @@ def test_point_quadratics_reproduce_the_kinematics(rotary_inertia):
 
     short = -0.5 * jnp.einsum("ea,egab,eb->eg", d, ops.shortening, d)
     u = ops.positions + jnp.einsum("epia,ea->epi", ops.linear, d)
-    u = u.at[..., 0].add(jnp.repeat(short, 4, axis=1))
+    u = u.at[..., 0].add(jnp.repeat(short, kinematics.N_SECTION_POINTS, axis=1))
     assert rel_err(u, reference(d)) < 1e-15
     # whole elements: G_e against the foreshortening integral at xi = 1
     whole = jax.vmap(lambda de, le: kinematics.partial_shortening(de, le, jnp.ones(())))(
