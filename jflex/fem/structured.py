@@ -226,6 +226,15 @@ def _after(x):
     return jnp.tensordot(upper, x, axes=1)
 
 
+def _widen(x):
+    """Vectors on the bending coordinates (..., 8) as element vectors (..., 12), zero on
+    the others (slices and zeros, which XLA fuses into the consumer)."""
+    zero = jnp.zeros_like(x[..., :1])
+    at = {int(k): i for i, k in enumerate(BENDING)}
+    cols = [x[..., at[k] : at[k] + 1] if k in at else zero for k in range(N_ELEM_DOF)]
+    return jnp.concatenate(cols, axis=-1)
+
+
 def _element_rows(beam: Beam, *vectors):
     """Element coordinates of several vectors (nf,) at once: (k, ne, 12)."""
     q_n = spread(jnp.stack(vectors), beam.kept, N_NODE_DOF * beam.n_nodes)
@@ -275,8 +284,7 @@ def inertial_force(
         G_dd = jnp.einsum("egab,eb->ega", G, dd)
         Ge_d = jnp.einsum("eab,eb->ea", Ge, d)  # (ne, 8)
         Ge_dd = jnp.einsum("eab,eb->ea", Ge, dd)
-        widen = jnp.asarray(np.eye(N_ELEM_DOF)[b])  # (8, 12): back to all 12
-        sigma = -Ge_d @ widen  # d(shortening of the element) / d d_e
+        sigma = -_widen(Ge_d)  # d(shortening of the element) / d d_e
 
         def forms(g_d, g_dd, x, xd, x2):
             return jnp.stack(
@@ -309,7 +317,7 @@ def inertial_force(
     f_t = jnp.sum(jnp.cross(u, wa), axis=(0, 1))
     # sum_p N_p^T y_p for y = w a (the force) and y = w u_dot (M_ff q_f_dot): the local
     # Jacobian's sums, plus C^T z (z_e = sum_p y_p[x]) as sigma_e sum_{e' > e} z_e'
-    jac = _LocalJacobian(L, G_d @ widen if nonlinear else None)
+    jac = _LocalJacobian(L, _widen(G_d) if nonlinear else None)
     wud = w[..., None] * ud
     F = [jac.transpose(wa), jac.transpose(wud)]
     if nonlinear:
