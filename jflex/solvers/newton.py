@@ -114,16 +114,17 @@ def newton(
             Fp = F(x + jnp.where(building, step, 0.0) * eye[ci])
             column = jnp.where(building, (Fp - c["F0"]) / step, c["Jinv"][:, ci])
             Jinv = _at_most_once(finished, _inverse, c["Jinv"].at[:, ci].set(column))
-        else:  # a group of columns and, at the last group, the border rows and the inverse
+        else:  # a group's difference, in place; at the last, the matrix and its inverse
             Fp = F(x + jnp.where(building, grouped_steps(x, ci, coloring), 0.0))
+            diffs = c["diffs"].at[:, ci].set(jnp.where(building, Fp - c["F0"], c["diffs"][:, ci]))
 
-            def build(J):
-                J = grouped_columns(x, Fp, c["F0"], J, ci, coloring)
+            def build(_):
+                J = grouped_matrix(x, diffs, coloring)
                 if coloring.border_rows.size:
-                    J = jax.lax.cond(finished, lambda: border_rows(F, x, J, coloring), lambda: J)
-                return jax.lax.cond(finished, lambda: _inverse(J), lambda: J)
+                    J = border_rows(F, x, J, coloring)
+                return _inverse(J)
 
-            Jinv = _at_most_once(building, build, c["Jinv"])
+            Jinv = _at_most_once(finished, build, c["Jinv"])
         # a Newton update: with F at the iterate (kept while the columns were built); while
         # building, dx is not used
         update = finished | ~(building | c["refresh"])
@@ -152,6 +153,7 @@ def newton(
             refresh=refresh,
             built=c["built"] | finished,
             rate=_measured(start, update, size, c["size_prev"], c["rate"]),
+            **({} if coloring is None else {"diffs": diffs}),
             # the residual at the start x0 (the first evaluation) is NaN or infinite: the
             # model itself is, at this step's time and predicted state
             bad_start=jnp.where(c["evals"] == 0, ~jnp.all(jnp.isfinite(Fp)), c["bad_start"]),
@@ -165,6 +167,8 @@ def newton(
         rate,
         F0=jnp.zeros(N, dtype=x0.dtype),
         col=jnp.asarray(-1),
+        # the grouped build's differences F(x + steps of group k) - F(x), column k
+        **({} if coloring is None else {"diffs": jnp.zeros((N, n_build), dtype=x0.dtype)}),
     )
     return _outcome(jax.lax.while_loop(cond, body, init))
 
@@ -281,19 +285,18 @@ def grouped_steps(x, color, coloring):
     return jnp.where(jnp.asarray(coloring.colors) == color, fd_steps(x), 0.0)
 
 
-def grouped_columns(x, Fp, F0, J, color, coloring):
-    """J with the columns of `color` filled in from Fp, the residual at x moved along all
-    of them at once (:func:`grouped_steps`), each on the rows it can reach: all rows for a
-    border column, its own and the neighbouring nodes of its body for an interior one."""
-    colors = jnp.asarray(coloring.colors)
-    body, node = jnp.asarray(coloring.body), jnp.asarray(coloring.node)
-    steps = fd_steps(x)
-    mine = colors == color
+def grouped_matrix(x, diffs, coloring):
+    """The matrix of the grouped differences (:func:`grouped_steps`): column j from the
+    difference of its colour, ``diffs[:, color_j]`` (N, n_colors) divided by its step, on
+    the rows it can reach (all rows for a border column, its own and the neighbouring
+    nodes of its body for an interior one), zero elsewhere. The border rows are
+    :func:`border_rows`'."""
+    colors = np.asarray(coloring.colors)
+    body, node = np.asarray(coloring.body), np.asarray(coloring.node)
     reach = (body[None, :] < 0) | (
-        (body[:, None] == body[None, :]) & (jnp.abs(node[:, None] - node[None, :]) <= 1)
+        (body[:, None] == body[None, :]) & (np.abs(node[:, None] - node[None, :]) <= 1)
     )
-    cols = jnp.where(reach, (Fp - F0)[:, None] / steps[None, :], 0.0)
-    return jnp.where(mine[None, :], cols, J)
+    return jnp.where(reach, diffs[:, colors] / fd_steps(x)[None, :], 0.0)
 
 
 def border_rows(F, x, J, coloring):

@@ -35,11 +35,13 @@ def _step_jacobians(model, coloring, seed=0, scale=1e-2, h=1e-2):
     def both(x):
         F0 = F(x)
 
-        def column(k, J):
-            Fp = F(x + newton.grouped_steps(x, k, coloring))
-            return newton.grouped_columns(x, Fp, F0, J, k, coloring)
+        def column(k, diffs):
+            return diffs.at[:, k].set(F(x + newton.grouped_steps(x, k, coloring)) - F0)
 
-        J = jax.lax.fori_loop(0, coloring.n_colors, column, jnp.zeros((n + m, n + m)))
+        diffs = jax.lax.fori_loop(
+            0, coloring.n_colors, column, jnp.zeros((n + m, coloring.n_colors))
+        )
+        J = newton.grouped_matrix(x, diffs, coloring)
         if coloring.border_rows.size:
             J = newton.border_rows(F, x, J, coloring)
         return J, jax.jacfwd(F)(x)
