@@ -56,7 +56,8 @@ def section_points(section: BeamSection) -> tuple[Float[Array, "3 2"], Float[Arr
     / A), a third each. It integrates 1, y, z, y^2, z^2 and yz over the section exactly
     (A, 0, 0, Iz, Iy, 0 on the principal axes), which is all a point's position, affine
     in (y, z), puts into the inertia terms (quadratic in it); three points are the fewest
-    that do, and every mass-point sum costs in proportion to them."""
+    that do, and every mass-point sum costs in proportion to them. Its cubic moments are
+    not the section's, nor are the single points physical: only those sums are."""
     a = jnp.sqrt(2.0 * section.Iz / section.A)
     b = jnp.sqrt(2.0 * section.Iy / section.A)
     z = jnp.zeros_like(a)

@@ -87,15 +87,6 @@ class _LocalJacobian(NamedTuple):
         per_point = jnp.repeat(self.Gd, self.L.shape[1] // self.Gd.shape[1], axis=1)
         return self.L.at[..., 0, :].add(-per_point)
 
-    def apply(self, d: Array) -> Array:
-        """Nloc_p d_e (ne, Pe, 3) for element vectors d (ne, 12)."""
-        out = jnp.einsum("epia,ea->epi", self.L, d)
-        if self.Gd is None:
-            return out
-        ng = self.Gd.shape[1]
-        short = jnp.repeat(jnp.einsum("ega,ea->eg", self.Gd, d), out.shape[1] // ng, axis=1)
-        return out.at[..., 0].add(-short)
-
     def transpose(self, y: Array) -> Array:
         """sum_p Nloc_p^T y_p (ne, 12) for point vectors y (ne, Pe, 3)."""
         ne, pe, dim, na = self.L.shape  # one (1, 3 Pe) x (3 Pe, 12) product per element,
@@ -204,7 +195,8 @@ def terms(
 
 
 # the exclusive prefix sums over a beam's elements as one product with a constant matrix
-# up to this many elements (a cumsum is several reduce-window kernels on CPU)
+# up to this many elements (a cumsum is several reduce-window kernels on CPU; measured at
+# 50 elements; a 256 x 256 product is 65k multiply-adds a column)
 _PREFIX_BY_PRODUCT = 256
 
 
@@ -256,13 +248,14 @@ def inertial_force(
     frame point acceleration ``A^T R_ddot + alpha x u + omega x (omega x u) + 2 omega x
     udot + uddot`` (uddot = N q_f_ddot plus the foreshortening's second-order rate), for
     the quasi-velocity v = [R_dot, omega, q_f_dot] and its rate v_dot = [R_ddot, alpha,
-    q_f_ddot]. The same sums as :func:`terms` (equal to round-off, tested) at O(nf) work:
-    no (nf, nf) matrix is formed, which is what a residual evaluated at every Newton
-    iteration needs. Each product with an operator stays one batched matrix-vector
-    product (XLA's CPU batched matrix products of a few columns measured slower than as
-    many of those), the foreshortening's on the bending coordinates alone, and the sums
-    over the elements before or after each one are products with a constant triangular
-    matrix, four and two of them at once."""
+    q_f_ddot]. The same sums as :func:`terms` (equal to round-off, tested) at O(nf) work
+    (the prefix sums as triangular products are O(ne^2), a small part up to
+    `_PREFIX_BY_PRODUCT` elements): no (nf, nf) matrix is formed, which is what a residual
+    evaluated at every Newton iteration needs. Each product with an operator stays one
+    batched matrix-vector product (XLA's CPU batched matrix products of a few columns
+    measured slower than as many of those), the foreshortening's on the bending
+    coordinates alone, and the sums over the elements before or after each one are
+    products with a constant triangular matrix, four and two of them at once."""
     omega = v[3:6]
     R_ddot, alpha = v_dot[:3], v_dot[3:6]
     ops = beam.operators()

@@ -91,10 +91,11 @@ class GeneralizedAlpha(AbstractIntegrator):
       refinements: a limit trades N + 1 residuals per rebuild in the forward run for
       fewer refinements in jax.grad.
     - `newton_rate_steps`: how many steps in a row may stop Newton at its first correction
-      where the contraction rate that the same matrix was measured to give in the step
-      before says the error left is below the tolerance (with no evaluation at the
-      corrected point; Hairer & Wanner, Solving ODEs II, IV.8); then a step measures the
-      rate again from two corrections. 0: every step tests its own corrections only.
+      where the contraction rate that the same matrix was measured to give in an accepted
+      step before, raised to the power 0.8 (:func:`jflex.solvers.newton.newton`), says
+      the error left is below the tolerance (with no evaluation at the corrected point;
+      Hairer & Wanner, Solving ODEs II, IV.8); then a step measures the rate again from
+      two corrections. 0: every step tests its own corrections only.
     - `newton_matrix`: how Newton's iteration matrix is built: "dense" (one residual
       evaluation per column), "grouped" (columns grouped by the model's coupling
       structure, :mod:`jflex.solvers.sparsity`: about 18 evaluations plus the border,
@@ -456,7 +457,8 @@ def _transposed_solve(apply_JT, P, b, method: GeneralizedAlpha):
 
     Iterative refinement, w <- w + P (b - J^T w), contracts at Newton's own rate (I - P J^T
     has the spectrum of Newton's iteration matrix I - Jinv J, transposed), which Newton
-    keeps below 0.25 by refreshing the matrix (and after `newton_max_age` steps): a few vjps
+    keeps below 0.25 by refreshing the matrix where two corrections measure more (at least
+    every `newton_rate_steps` + 1 steps) and after `newton_max_age` steps: a few vjps
     instead of the N x N matrix. The refinement stops once its correction is below
     `_REFINE_RTOL` |w|, or once the error left after it, estimated from the contraction
     rate r of the last two corrections as correction r / (1 - r) (for r < 0.5), is: the
@@ -608,7 +610,7 @@ def integrate(
     carry0 = dict(
         t=t0,
         h=h0,
-        h_last=h0,  # the step of the last solve
+        h_last=h0,  # the step of the last accepted solve
         state=(q0, qd0, qdd0, qdd0, lam0),
         x_rate=jnp.zeros(N, dtype=y0.dtype),
         ys=ys0,
@@ -765,7 +767,8 @@ def integrate(
             accepted=c["accepted"] + (accept & ~init).astype(izero.dtype),
             rejected=c["rejected"] + (valid & ~accept).astype(izero.dtype),
             age=age,
-            rate=jnp.where(valid, pd["rate"], c["rate"]),
+            # a rejected step's rate was measured at a step size that is not retried
+            rate=jnp.where(valid, jnp.where(accept, pd["rate"], jnp.inf), c["rate"]),
             # one evaluation: the step measured no rate (none is measured from one correction)
             trusted=jnp.where(
                 valid, jnp.where(pd["evals"] == 1, c["trusted"] + 1, 0), c["trusted"]

@@ -63,11 +63,12 @@ def newton(
     last correction itself, leaving an error of about its size times the contraction
     rate), or after `max_steps` updates. `rate` (with `stop_by_rate`): the contraction
     rate that J0inv was last measured to give (e.g. in the step before; None or inf:
-    unknown), which lets the first correction stop Newton where that rate says the error
-    it leaves is below the tolerance, with no evaluation at its result (Hairer & Wanner,
-    Solving ODEs II, IV.8: the first iteration's test uses the previous step's rate). A
-    correction from a reused matrix that is not
-    smaller than the one before is not taken: the matrix is rebuilt at the iterate.
+    unknown), which lets the first correction stop Newton where that rate, made more
+    cautious as ``max(rate, 1e-16)^0.8``, says the error it leaves is below the
+    tolerance, with no evaluation at its result (Hairer & Wanner, Solving ODEs II, IV.8:
+    the first iteration's test uses the previous step's rate so raised). A correction from a
+    reused matrix that is not smaller than the one before is not taken: the matrix is
+    rebuilt at the iterate.
     `stale` (bool): build the matrix first; None: where J0inv is not all finite (e.g.
     full of NaN: no matrix yet; a flag spares that test of N^2 numbers). A J0inv reused
     with stale False that is not finite gives a non-finite first correction, which counts
@@ -105,8 +106,9 @@ def newton(
         ci = jnp.maximum(col, 0)
         finished = building & (col == n_build - 1)
         start = (~building) & c["refresh"]
-        # one N x N buffer: the inverse matrix, or, while the matrix is built (when the
-        # old inverse is no longer used), the columns built so far; an iteration that does
+        # one N x N buffer: the inverse matrix, or, while the dense build runs (when the
+        # old inverse is no longer used), the columns built so far (the grouped build keeps
+        # its differences in `diffs`, N x n_colors, instead); an iteration that does
         # not build writes at most one column back as it was (a select or a cond over the
         # whole matrix would copy its N^2 numbers in every iteration of every step)
         if coloring is None:  # one column, in place; the inverse at the last one
@@ -173,12 +175,18 @@ def newton(
     return _outcome(jax.lax.while_loop(cond, body, init))
 
 
+# a rate measured before is used as max(rate, _PRIOR_FLOOR) ** _PRIOR_POWER, Hairer &
+# Wanner's (RADAU5's) caution: 1e-4 counts as 6.3e-4, and a rate of 0 as 1.6e-13
+_PRIOR_FLOOR, _PRIOR_POWER = 1e-16, 0.8
+
+
 def _converged(size, size_prev, stop_by_rate, prior):
     """Newton's stop: the correction's scaled size is below 1, or, contracting linearly at
     the rate of the last two corrections (same matrix; at the first, the `prior` rate
-    measured with it before), the error it leaves is (or the size is not finite: a
-    failure, which the caller sees in x)."""
-    rate = jnp.where(jnp.isfinite(size_prev), size / size_prev, prior)
+    measured with it before, made more cautious), the error it leaves is (or the size is
+    not finite: a failure, which the caller sees in x)."""
+    cautious = jnp.maximum(prior, _PRIOR_FLOOR) ** _PRIOR_POWER
+    rate = jnp.where(jnp.isfinite(size_prev), size / size_prev, cautious)
     left = size * rate / jnp.where(rate < 1.0, 1.0 - rate, 1.0)
     by_rate = stop_by_rate & jnp.isfinite(rate) & (rate < 1.0) & (left < 1.0)
     return (size < 1.0) | by_rate | ~jnp.isfinite(size)

@@ -53,7 +53,8 @@ def _eb(second_moment, beta_l):
 @pytest.mark.parametrize("rotary", [True, False])
 def test_motions_decouple_at_rest(rotary):
     """At q_f = 0 axial, both bending planes and twist are uncoupled in K_f and M_ff (the
-    section points are symmetric): the per-motion eigenproblems below are the full one."""
+    section rule's moments y, z and yz vanish): the per-motion eigenproblems below are the
+    full one."""
     beam = _beam(5, rotary)
     K, M = (np.asarray(a) for a in _matrices(beam))
     types = beam.kept % 6

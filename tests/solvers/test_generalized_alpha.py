@@ -245,17 +245,17 @@ def test_newton_start_and_matrix_age_change_results_only_within_tolerance():
 
 def test_the_rate_from_the_step_before_saves_evaluations_within_tolerance():
     """The same spin-up (800 steps): letting up to k steps in a row stop Newton at the
-    first correction by the rate measured before (newton_rate_steps, default 4) saves
-    evaluations (measured 1661 -> 1499 for k = 1, 1393 for k = 4: two a step become fewer
-    than 1.8) and keeps the trajectory of every step testing its own corrections to the
-    Newton tolerance (measured 5e-10 m against the 1e-7 that test allows)."""
+    first correction by the rate measured before, raised to the power 0.8
+    (newton_rate_steps, default 4) saves evaluations (measured 1661 -> 1596 for k = 1,
+    1551 for k = 4) and keeps the trajectory of every step testing its own corrections to
+    the Newton tolerance (measured 6e-11 m against the 1e-7 that test allows)."""
     model = jflex.examples.spin_up_beam(n_elements=1)
     runs = {
         k: jflex.simulate(model, 8.0, n_save=81, solver=GA(dt=1e-2, newton_rate_steps=k))
         for k in (0, 1, 4)
     }
     evals = {k: int(r.stats["num_residual_evaluations"]) for k, r in runs.items()}
-    assert evals[4] < evals[1] < evals[0] and evals[4] < 0.9 * evals[0], evals
+    assert evals[4] < evals[1] < evals[0] and evals[4] < 0.95 * evals[0], evals
     for k in (1, 4):
         np.testing.assert_allclose(runs[k].q, runs[0].q, rtol=0, atol=1e-7)
     assert GA().newton_rate_steps == 4

@@ -140,13 +140,16 @@ def test_frames_model_runs_the_batched_build_with_the_dense_runs_steps():
     assert float(jnp.max(jnp.abs(b.q - d.q))) < 1e-8 * scale
 
 
-def test_a_measured_rate_stops_newton_at_its_first_correction():
+def test_a_measured_rate_stops_newton_at_its_first_correction(monkeypatch):
     """On A x = b with the iteration matrix (0.99 A)^-1 the error contracts by exactly
-    1 / 0.99 - 1 (0.0101) a correction. From x = 0 the first correction is about 10 tolerances: alone it does not
+    1 / 0.99 - 1 (0.0101) a correction. From x = 0 the first correction is about 10
+    tolerances: alone it does not
     stop Newton, which measures the rate from the next one (0.01, to the tolerance's
     weighting of |x|). Given that rate, the first correction stops it (10 x 0.01 / 0.99
     tolerances left) after one evaluation, at a point that is within the tolerance of the
-    root; a pessimistic rate (0.5) does not; a rebuilt matrix forgets the rate."""
+    root; a pessimistic rate (0.5) does not; a rebuilt matrix forgets the rate; and a rate
+    is used raised to the power 0.8 (Hairer & Wanner): 1e-4 as 6.3e-4, which does not
+    vouch for a first correction of ~3800 tolerances where 1e-4 itself would."""
     rng = np.random.default_rng(4)
     R = rng.normal(size=(_N, _N))
     A = jnp.asarray(R @ R.T / _N + 2.0 * np.eye(_N))
@@ -168,5 +171,18 @@ def test_a_measured_rate_stops_newton_at_its_first_correction():
     assert np.all(np.abs(x1 - root) <= tol * (1.0 + np.abs(root)))
     np.testing.assert_allclose(x1, root / 0.99, rtol=1e-12)  # the first correction itself
     assert int(solve(jnp.asarray(0.5))[3]) == 2
-    rebuilt = solve(rate, stale=True)  # the new matrix is the exact inverse: rate ~ 0
-    assert bool(rebuilt[5]) and int(rebuilt[3]) > _N
+    # a rebuilt matrix forgets the rate passed in: the same evaluations as without one
+    rebuilt, fresh = solve(rate, stale=True), solve(None, stale=True)
+    assert bool(rebuilt[5]) and int(rebuilt[3]) == int(fresh[3]) > _N
+    np.testing.assert_array_equal(rebuilt[0], fresh[0])
+
+    # the rate measured before is made cautious: 1e-4 counts as 6.3e-4, which does not
+    # vouch for a first correction of ~3800 tolerances (200 times the root, absolute
+    # tolerance: 2.4 tolerances left by it), though 1e-4 itself would (0.38 left)
+    def far(power):
+        monkeypatch.setattr(newton, "_PRIOR_POWER", power)
+        F_far = lambda x: A @ x - 200.0 * A @ root
+        kw = dict(atol=tol, rtol=0.0, max_steps=10, stale=False, rate=jnp.asarray(1e-4))
+        return int(newton.newton(F_far, jnp.zeros(_N), P, **kw)[3])
+
+    assert far(0.8) == 2 and far(1.0) == 1
