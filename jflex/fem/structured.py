@@ -100,45 +100,59 @@ class _LocalJacobian(NamedTuple):
         return out - jnp.einsum("ega,eg->ea", self.Gd, yx)
 
 
-def _point_data(beam: Beam, q_f, q_f_dot):
+def _point_data(beam: Beam, q_f, q_f_dot, q_f_ddot=None):
     """Per element and mass point: u, the local Jacobian Nloc (:class:`_LocalJacobian`),
-    the local parts of udot and uddot0, weights; plus per element sigma.
+    the local parts of udot and uddot0, weights; plus per element sigma, and ``N_p
+    q_f_ddot`` where `q_f_ddot` is given (else None).
 
     Shapes (ne, Pe, ...), Pe = Gauss points x section points. From the precomputed
     quadratics of :mod:`jflex.fem.operators`: ``u = X + L d + e_x us``, ``Nloc = L - e_x
     (G_g d)^T``, with the foreshortening ``us``, its rate and its second-order rate
-    ``-dd^T G dd`` accumulated before the element and inside it.
+    ``-dd^T G dd`` accumulated before the element and inside it. Each product with an
+    operator is one batched matrix-vector product (XLA's CPU batched products of a few
+    columns measured slower than as many of those), the foreshortening's on the bending
+    coordinates alone, and the sums over the elements before each one are one product
+    with a constant triangular matrix for all four quantities.
     """
     ops = beam.operators()
-    d = beam.element_dofs(q_f)
-    dd = beam.element_dofs(q_f_dot)
+    L = ops.linear
     ne, n_points = ops.masses.shape
-    u = ops.positions + jnp.einsum("epia,ea->epi", ops.linear, d)
-    ud = jnp.einsum("epia,ea->epi", ops.linear, dd)
+    vectors = (q_f, q_f_dot) if q_f_ddot is None else (q_f, q_f_dot, q_f_ddot)
+    rows = _element_rows(beam, *vectors)  # (k, ne, 12)
+    apply = lambda x: jnp.einsum("epia,ea->epi", L, x)
+    u, ud = ops.positions + apply(rows[0]), apply(rows[1])
+    acc = None if q_f_ddot is None else apply(rows[2])
     udd = jnp.zeros_like(u)
-    if beam.formulation == "nonlinear":
-        ng = ops.shortening.shape[1]
-        per_gauss = lambda a: jnp.repeat(a, n_points // ng, axis=1)  # (ne, ng) -> (ne, Pe)
-        Ge_d = jnp.einsum("eab,eb->ea", ops.element_shortening, d)
-        Ge_dd = jnp.einsum("eab,eb->ea", ops.element_shortening, dd)
-        sigma = -Ge_d  # d(shortening of the element) / d d_e
-        excl = lambda a: jnp.cumsum(a, axis=0) - a
-        us0 = excl(-0.5 * jnp.sum(d * Ge_d, axis=1))
-        usd0 = excl(-jnp.sum(dd * Ge_d, axis=1))
-        usdd0 = excl(-jnp.sum(dd * Ge_dd, axis=1))
-        G_d = jnp.einsum("egab,eb->ega", ops.shortening, d)
-        G_dd = jnp.einsum("egab,eb->ega", ops.shortening, dd)
-        us = us0[:, None] + per_gauss(-0.5 * jnp.sum(d[:, None, :] * G_d, axis=2))
-        usd = usd0[:, None] + per_gauss(-jnp.sum(dd[:, None, :] * G_d, axis=2))
-        usdd = usdd0[:, None] + per_gauss(-jnp.sum(dd[:, None, :] * G_dd, axis=2))
-        u = u.at[..., 0].add(us)
-        ud = ud.at[..., 0].add(usd)
-        udd = udd.at[..., 0].set(usdd)
-        jac = _LocalJacobian(ops.linear, G_d)
-    else:
-        sigma = jnp.zeros((ne, N_ELEM_DOF))
-        jac = _LocalJacobian(ops.linear, None)
-    return u, jac, ud, udd, ops.masses, sigma
+    if beam.formulation != "nonlinear":
+        return u, _LocalJacobian(L, None), ud, udd, ops.masses, jnp.zeros((ne, N_ELEM_DOF)), acc
+    # the foreshortening (x component) of u, its rate, its second-order rate and of
+    # N_p q_f_ddot: within the element up to the Gauss point, plus before the element
+    ng = ops.shortening.shape[1]
+    G, Ge = ops.bending_shortening, ops.bending_element_shortening  # (ne, [ng,] 8, 8)
+    d, dd = rows[0][:, BENDING], rows[1][:, BENDING]
+    G_d = jnp.einsum("egab,eb->ega", G, d)  # (ne, ng, 8)
+    G_dd = jnp.einsum("egab,eb->ega", G, dd)
+    Ge_d = jnp.einsum("eab,eb->ea", Ge, d)  # (ne, 8)
+    Ge_dd = jnp.einsum("eab,eb->ea", Ge, dd)
+
+    def forms(g_d, g_dd, x, xd, x2):
+        parts = [-0.5 * jnp.sum(x * g_d, axis=-1), -jnp.sum(xd * g_d, axis=-1)]
+        parts.append(-jnp.sum(xd * g_dd, axis=-1))
+        if x2 is not None:
+            parts.append(-jnp.sum(x2 * g_d, axis=-1))
+        return jnp.stack(parts, axis=-1)
+
+    d2 = None if q_f_ddot is None else rows[2][:, BENDING]
+    whole = forms(Ge_d, Ge_dd, d, dd, d2)  # (ne, 3 or 4)
+    inside = forms(G_d, G_dd, d[:, None], dd[:, None], None if d2 is None else d2[:, None])
+    x_part = jnp.repeat(inside + _before(whole)[:, None, :], n_points // ng, axis=1)
+    u = u.at[..., 0].add(x_part[..., 0])
+    ud = ud.at[..., 0].add(x_part[..., 1])
+    udd = udd.at[..., 0].set(x_part[..., 2])
+    if acc is not None:
+        acc = acc.at[..., 0].add(x_part[..., 3])
+    sigma = -_widen(Ge_d)  # d(shortening of the element) / d d_e
+    return u, _LocalJacobian(L, _widen(G_d)), ud, udd, ops.masses, sigma, acc
 
 
 def _prefix(beam: Beam, sigma):
@@ -161,7 +175,7 @@ def terms(
     sum w N^T b (nf)]`` with ``b = omega x (omega x u) + 2 omega x udot + uddot0``; see
     :func:`quadratic_velocity`.
     """
-    u, jac, ud, udd, w, sigma = _point_data(beam, q_f, q_f_dot)
+    u, jac, ud, udd, w, sigma, _ = _point_data(beam, q_f, q_f_dot)
     Nloc = jac.full()
     nonlinear = beam.formulation == "nonlinear"
     mass = jnp.sum(w)
@@ -251,52 +265,12 @@ def inertial_force(
     q_f_ddot]. The same sums as :func:`terms` (equal to round-off, tested) at O(nf) work
     (the prefix sums as triangular products are O(ne^2), a small part up to
     `_PREFIX_BY_PRODUCT` elements): no (nf, nf) matrix is formed, which is what a residual
-    evaluated at every Newton iteration needs. Each product with an operator stays one
-    batched matrix-vector product (XLA's CPU batched matrix products of a few columns
-    measured slower than as many of those), the foreshortening's on the bending
-    coordinates alone, and the sums over the elements before or after each one are
-    products with a constant triangular matrix, four and two of them at once."""
+    evaluated at every Newton iteration needs. The sums over the elements after each one
+    are one product with a constant triangular matrix for both point sums
+    (:func:`_point_data` for the rest)."""
     omega = v[3:6]
     R_ddot, alpha = v_dot[:3], v_dot[3:6]
-    ops = beam.operators()
-    w, L = ops.masses, ops.linear
-    ne, n_points = w.shape
-    d, dd, d2 = _element_rows(beam, q_f, v[6:], v_dot[6:])  # (ne, 12) each
-    apply = lambda x: jnp.einsum("epia,ea->epi", L, x)
-    u, ud, acc = ops.positions + apply(d), apply(dd), apply(d2)
-    udd = jnp.zeros_like(u)
-    nonlinear = beam.formulation == "nonlinear"
-    if nonlinear:
-        # the foreshortening (x component) of u, its rate, its second-order rate and of
-        # N_p q_f_ddot: within the element up to the Gauss point, plus before the element
-        ng = ops.shortening.shape[1]
-        b = BENDING
-        G, Ge = ops.bending_shortening, ops.bending_element_shortening  # (ne, [ng,] 8, 8)
-        d, dd, d2 = d[:, b], dd[:, b], d2[:, b]
-        G_d = jnp.einsum("egab,eb->ega", G, d)  # (ne, ng, 8)
-        G_dd = jnp.einsum("egab,eb->ega", G, dd)
-        Ge_d = jnp.einsum("eab,eb->ea", Ge, d)  # (ne, 8)
-        Ge_dd = jnp.einsum("eab,eb->ea", Ge, dd)
-        sigma = -_widen(Ge_d)  # d(shortening of the element) / d d_e
-
-        def forms(g_d, g_dd, x, xd, x2):
-            return jnp.stack(
-                [
-                    -0.5 * jnp.sum(x * g_d, axis=-1),
-                    -jnp.sum(xd * g_d, axis=-1),
-                    -jnp.sum(xd * g_dd, axis=-1),
-                    -jnp.sum(x2 * g_d, axis=-1),
-                ],
-                axis=-1,
-            )
-
-        whole = forms(Ge_d, Ge_dd, d, dd, d2)  # (ne, 4)
-        inside = forms(G_d, G_dd, d[:, None], dd[:, None], d2[:, None])  # (ne, ng, 4)
-        x_part = jnp.repeat(inside + _before(whole)[:, None, :], n_points // ng, axis=1)
-        u = u.at[..., 0].add(x_part[..., 0])
-        ud = ud.at[..., 0].add(x_part[..., 1])
-        udd = udd.at[..., 0].set(x_part[..., 2])
-        acc = acc.at[..., 0].add(x_part[..., 3])
+    u, jac, ud, udd, w, sigma, acc = _point_data(beam, q_f, v[6:], v_dot[6:])
     # alpha x u + omega x (omega x u) + 2 omega x udot as 3 x 3 maps of the points, term by
     # term (one fused kernel; a cross product of point arrays is a concatenation of its own)
     W = skew(omega)
@@ -310,10 +284,9 @@ def inertial_force(
     f_t = jnp.sum(jnp.cross(u, wa), axis=(0, 1))
     # sum_p N_p^T y_p for y = w a (the force) and y = w u_dot (M_ff q_f_dot): the local
     # Jacobian's sums, plus C^T z (z_e = sum_p y_p[x]) as sigma_e sum_{e' > e} z_e'
-    jac = _LocalJacobian(L, _widen(G_d) if nonlinear else None)
     wud = w[..., None] * ud
     F = [jac.transpose(wa), jac.transpose(wud)]
-    if nonlinear:
+    if beam.formulation == "nonlinear":
         z = jnp.stack([jnp.sum(wa[..., 0], axis=1), jnp.sum(wud[..., 0], axis=1)], axis=1)
         after = _after(z)  # (ne, 2)
         F = [F[0] + sigma * after[:, :1], F[1] + sigma * after[:, 1:]]
