@@ -423,8 +423,9 @@ def _families(beam: Beam) -> np.ndarray:
     """The decoupled family (static, (nf,)) of each elastic coordinate of a straight beam
     at rest: axial (u), torsion (theta_x), bending in y (v, theta_z), bending in z
     (w, theta_y). Its section rule's moments y, z and yz vanish (exactly, in floating
-    point too), so M_ff and K_f have no terms between families (tested): solving each family's eigenproblem apart gives modes of
-    one family each, also where two families share a frequency (a square section's two
-    bending planes), where one eigenproblem would mix them arbitrarily."""
+    point too), so M_ff and K_f have no terms between families (tested): solving each
+    family's eigenproblem apart gives modes of one family each, also where two families
+    share a frequency (a square section's two bending planes), where one eigenproblem
+    would mix them arbitrarily."""
     family_of_dof = np.array([0, 2, 3, 1, 3, 2])  # u, v, w, theta_x, theta_y, theta_z
     return family_of_dof[np.asarray(beam.kept) % N_NODE_DOF]
