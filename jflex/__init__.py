@@ -1,12 +1,14 @@
 """jflex: a JAX engine for flexible multibody dynamics.
 
-Importing jflex changes four process-wide JAX settings, each with its reason and its
+Importing jflex changes five process-wide JAX settings, each with its reason and its
 environment variable to leave it out in :mod:`jflex.settings` (:func:`jflex.settings.describe`
 reports what is in effect): float64 (``JFLEX_FLOAT32=1`` keeps float32), the persistent
 compilation cache in ``~/.cache/jflex/jax`` (``JFLEX_NO_CACHE=1``, ``JFLEX_CACHE_DIR``),
 a looped CPU lowering of batched linear algebra that avoids a deadlock of jaxlib 0.10's
-batched LAPACK calls under vmap (``JFLEX_LAPACK_BATCHED=1``), and XLA CPU's legacy fusion
-emitters, which compile jflex's programs faster (``JFLEX_XLA_FUSION_EMITTERS=1``).
+batched LAPACK calls under vmap (``JFLEX_LAPACK_BATCHED=1``), XLA CPU's legacy fusion
+emitters, which compile jflex's programs faster (``JFLEX_XLA_FUSION_EMITTERS=1``), and one
+XLA CPU thread, which runs jflex's many small kernels faster than a pool of one thread per
+core (``JFLEX_XLA_THREAD_POOL=1``).
 """
 
 from . import settings as settings

@@ -1,6 +1,6 @@
 """The process-wide settings ``import jflex`` applies, in one place.
 
-Importing jflex calls :func:`apply` once. It changes four things in the process, each for
+Importing jflex calls :func:`apply` once. It changes five things in the process, each for
 a reason and each with an environment variable (read at import) that leaves it out:
 
 - **float64** (``jax_enable_x64``); ``JFLEX_FLOAT32=1`` keeps JAX's float32 default. The
@@ -24,6 +24,12 @@ a reason and each with an environment variable (read at import) that leaves it o
   Acts only where jflex is imported before JAX's backend starts (the first computation, or
   ``jax.devices()``), and only for the jaxlib versions known to have the flag; an
   ``XLA_FLAGS`` that already names it is left alone. Child processes inherit it.
+- **one XLA CPU thread** (``PJRT_NPROC=1``, :mod:`jflex._threads`);
+  ``JFLEX_XLA_THREAD_POOL=1`` keeps XLA's pool of one thread per core. jflex's time loops
+  are many small kernels, which a second thread slows: a 50-element spin-up runs 20-30 %
+  faster and steadily with one, batches no slower (sharded over one CPU device per core,
+  :func:`jflex.studies.sharded_map`, they use the cores). Acts, like the flag above, only
+  before JAX's backend starts; a ``PJRT_NPROC`` or ``NPROC`` already set is left alone.
 
 While tracing ``simulate`` jflex also sets equinox's run-time error mode to ``"nan"`` (only
 inside that trace, :func:`jflex._cache.no_runtime_checks_in_trace`), so that the program has
@@ -40,14 +46,15 @@ from typing import Any
 
 import jax
 
-from . import _cache, _internals, _lapack, _xla_flags
+from . import _cache, _internals, _lapack, _threads, _xla_flags
 
 FLOAT32 = "JFLEX_FLOAT32"
 NO_CACHE = "JFLEX_NO_CACHE"
 CACHE_DIR = "JFLEX_CACHE_DIR"
 LAPACK_BATCHED = "JFLEX_LAPACK_BATCHED"
 FUSION_EMITTERS = "JFLEX_XLA_FUSION_EMITTERS"
-ENVIRONMENT = (FLOAT32, NO_CACHE, CACHE_DIR, LAPACK_BATCHED, FUSION_EMITTERS)
+THREAD_POOL = "JFLEX_XLA_THREAD_POOL"
+ENVIRONMENT = (FLOAT32, NO_CACHE, CACHE_DIR, LAPACK_BATCHED, FUSION_EMITTERS, THREAD_POOL)
 
 
 def _set(name: str) -> bool:
@@ -89,9 +96,10 @@ def _apply_cache() -> None:
 
 def apply() -> None:
     """What ``import jflex`` does, honouring the environment variables above: XLA's flags
-    (before anything starts JAX's backend), float64, the batched-LAPACK lowering, then the
-    compilation cache. Idempotent."""
+    and thread pool (before anything starts JAX's backend), float64, the batched-LAPACK
+    lowering, then the compilation cache. Idempotent."""
     _xla_flags.install(keep_xla_default=_set(FUSION_EMITTERS))
+    _threads.install(keep_xla_default=_set(THREAD_POOL))
     if os.environ.get(FLOAT32, "0") != "1":
         jax.config.update("jax_enable_x64", True)
     if not _set(LAPACK_BATCHED):
@@ -104,7 +112,8 @@ def apply() -> None:
 def describe() -> dict[str, Any]:
     """What is in effect now: ``float64`` (bool), ``compilation_cache`` (directory or None),
     ``lapack_lowering`` (``"looped"`` or why jaxlib's stays), ``fusion_emitters``
-    (``"legacy"`` or why XLA's default stays), ``equinox_errors_in_trace``
+    (``"legacy"`` or why XLA's default stays), ``xla_threads`` (``"one thread"`` or why
+    XLA's pool stays), ``equinox_errors_in_trace``
     (``"nan"`` or why equinox's checks stay), the jflex ``environment`` variables set, and
     the ``versions`` of jax, jaxlib and equinox."""
     cache = _cache.in_use()
@@ -114,6 +123,7 @@ def describe() -> dict[str, Any]:
         "compilation_cache": str(cache) if cache is not None else None,
         "lapack_lowering": _lapack.state,
         "fusion_emitters": _xla_flags.state,
+        "xla_threads": _threads.state,
         "equinox_errors_in_trace": "nan" if missing is None else f"equinox's ({missing})",
         "environment": {k: os.environ[k] for k in ENVIRONMENT if k in os.environ},
         "versions": {p: _internals.installed_version(p) for p in ("jax", "jaxlib", "equinox")},

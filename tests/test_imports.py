@@ -32,6 +32,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "jflex._cache",
         "jflex._lapack",
         "jflex._xla_flags",
+        "jflex._threads",
         "jflex._internals",
         "jflex._ahead",
         "jflex.settings",

@@ -18,7 +18,7 @@ from jax._src.interpreters import mlir
 from jax._src.lax import linalg
 
 import jflex
-from jflex import _cache, _internals, _lapack, _xla_flags, settings
+from jflex import _cache, _internals, _lapack, _threads, _xla_flags, settings
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -143,7 +143,8 @@ def test_default_cache_dir(monkeypatch, tmp_path):
 
 _DESCRIBE = (
     "import json, os, jflex; d = jflex.settings.describe(); "
-    "d['XLA_FLAGS'] = os.environ.get('XLA_FLAGS'); print(json.dumps(d))"
+    "d['XLA_FLAGS'] = os.environ.get('XLA_FLAGS'); "
+    "d['PJRT_NPROC'] = os.environ.get('PJRT_NPROC'); print(json.dumps(d))"
 )
 
 
@@ -156,13 +157,15 @@ def test_environment_variables_leave_each_setting_out():
         "JFLEX_NO_CACHE": "1",
         "JFLEX_LAPACK_BATCHED": "1",
         "JFLEX_XLA_FUSION_EMITTERS": "1",
+        "JFLEX_XLA_THREAD_POOL": "1",
     }
     out = _python(["-W", "error::RuntimeWarning", "-c", _DESCRIBE], env, timeout=120)
     d = json.loads(out.strip().splitlines()[-1])
     assert d["float64"] is False and d["compilation_cache"] is None
     assert d["lapack_lowering"] == "jaxlib's (JFLEX_LAPACK_BATCHED=1)"
     assert d["fusion_emitters"] == "XLA's (JFLEX_XLA_FUSION_EMITTERS=1)"
-    assert d["XLA_FLAGS"] is None  # left unset
+    assert d["xla_threads"] == "XLA's (JFLEX_XLA_THREAD_POOL=1)"
+    assert d["XLA_FLAGS"] is None and d["PJRT_NPROC"] is None  # left unset
     assert d["environment"] == {
         k: "1"
         for k in (
@@ -170,6 +173,7 @@ def test_environment_variables_leave_each_setting_out():
             "JFLEX_NO_CACHE",
             "JFLEX_LAPACK_BATCHED",
             "JFLEX_XLA_FUSION_EMITTERS",
+            "JFLEX_XLA_THREAD_POOL",
         )
     }
 
@@ -329,6 +333,69 @@ def test_both_emitters_give_the_same_trajectory(tmp_path):
     scale = np.max(np.abs(q_ours))
     assert scale > 1e-3  # the tip has moved [m]
     np.testing.assert_allclose(q_ours, q_theirs, rtol=0, atol=1e-12 * scale)
+
+
+# ------------------------------------------------------------- XLA's thread pool
+def _pool_threads() -> int | None:
+    """The threads of XLA CPU's intra-op pool in this process (named ``tf_XLAEigen`` by
+    jaxlib 0.10), after a computation; None without /proc."""
+    jax.numpy.ones(3).sum().block_until_ready()
+    tasks = Path("/proc/self/task")
+    if not tasks.is_dir():
+        return None
+    return sum("XLAEigen" in (t / "comm").read_text() for t in tasks.iterdir())
+
+
+_POOL = (
+    "import json, test_internals as t, jflex; "
+    "print(json.dumps([jflex.settings.describe()['xla_threads'], t._pool_threads()]))"
+)
+
+
+def test_one_xla_thread_by_default_and_xlas_pool_on_request():
+    """XLA's own pool, counted in two fresh processes: one thread where jflex sets
+    PJRT_NPROC, one per core with JFLEX_XLA_THREAD_POOL=1 (whose child drops the value this
+    process passes on)."""
+    if _pool_threads() is None:
+        pytest.skip("no /proc to count threads in")
+    counts = {}
+    for opt in ("0", "1"):
+        env = dict(os.environ, JFLEX_XLA_THREAD_POOL=opt, JFLEX_NO_CACHE="1")
+        env.pop("NPROC", None)
+        if env.get(_threads.ADDED) != _threads.VALUE:
+            env.pop(_threads.NAME, None)  # not jflex's: this test's children choose
+        env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "tests"), str(ROOT)])
+        state, counts[opt] = json.loads(_python(["-c", _POOL], env).strip().splitlines()[-1])
+        assert state == ("one thread" if opt == "0" else "XLA's (JFLEX_XLA_THREAD_POOL=1)")
+    assert counts["0"] == 1
+    # XLA sizes its own pool by the cores this process may run on
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    assert counts["1"] == cores
+
+
+def test_thread_install_sets_marks_drops_or_leaves(monkeypatch):
+    monkeypatch.setattr(_threads, "state", "not installed")
+    monkeypatch.setattr(_internals, "backends_started", lambda: False)
+    for k in (_threads.NAME, _threads.ADDED, "NPROC"):
+        monkeypatch.delenv(k, raising=False)
+    assert _threads.install() == "one thread"
+    assert os.environ[_threads.NAME] == "1" and os.environ[_threads.ADDED] == "1"
+    assert _threads.install() == "one thread"  # idempotent; a child inherits both
+    # JFLEX_XLA_THREAD_POOL=1 in a child drops exactly jflex's value
+    assert _threads.install(keep_xla_default=True) == "XLA's (JFLEX_XLA_THREAD_POOL=1)"
+    assert _threads.NAME not in os.environ and _threads.ADDED not in os.environ
+    # the user's own pool size, by either variable, is left alone (and reported)
+    monkeypatch.setenv("NPROC", "4")
+    assert _threads.install() == "NPROC=4's" and _threads.NAME not in os.environ
+    monkeypatch.setenv(_threads.NAME, "1")  # the user's 1, unmarked: not dropped
+    assert _threads.install(keep_xla_default=True) == "PJRT_NPROC=1's"
+    assert os.environ[_threads.NAME] == "1"
+    # once the backend runs, XLA has sized its pool: nothing is set
+    monkeypatch.delenv(_threads.NAME)
+    monkeypatch.delenv("NPROC")
+    monkeypatch.setattr(_internals, "backends_started", lambda: True)
+    assert _threads.install().startswith("XLA's (JAX's backend was started")
+    assert _threads.NAME not in os.environ
 
 
 def test_tracing_says_whether_a_transformation_traces_the_caller():
