@@ -45,7 +45,7 @@ from .._arrays import as_float
 from .._results import RESULTS
 from ..mbs import assemble, constraints
 from ..mbs.monitors import monitor_code
-from . import newton, sparsity
+from . import _packed, newton, sparsity
 from ._checks import _values, check_bool, check_choice, check_int, check_real
 from .integrator import AbstractIntegrator, check_mode
 
@@ -797,10 +797,11 @@ def integrate(
         return dict(c, pending=start(c, Jinv, reuse))
 
     steps = max_steps + 1  # the first iteration only starts
-    out = eqxi.while_loop(
+    out = _packed.while_loop(
         cond,
         body,
         carry0,
+        loop=eqxi.while_loop,
         max_steps=steps,
         buffers=lambda c: c["ys"],
         kind="lax" if mode == "forward" else "checkpointed",

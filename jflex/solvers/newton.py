@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import sparsity
+from . import _packed, sparsity
 
 
 def fd_steps(x):
@@ -172,7 +172,7 @@ def newton(
         # the grouped build's differences F(x + steps of group k) - F(x), column k
         **({} if coloring is None else {"diffs": jnp.zeros((N, n_build), dtype=x0.dtype)}),
     )
-    return _outcome(jax.lax.while_loop(cond, body, init))
+    return _outcome(_packed.while_loop(cond, body, init))
 
 
 # a rate measured before is used as max(rate, _PRIOR_FLOOR) ** _PRIOR_POWER, Hairer &
@@ -269,7 +269,7 @@ def _newton_batched(F, x0, J0inv, *, atol, rtol, max_steps, active, stop_by_rate
             bad_start=jnp.where(c["evals"] == 0, ~jnp.all(jnp.isfinite(Fx)), c["bad_start"]),
         )
 
-    return _outcome(jax.lax.while_loop(cond, body, _carry0(x0, J0inv, active, stale, rate)))
+    return _outcome(_packed.while_loop(cond, body, _carry0(x0, J0inv, active, stale, rate)))
 
 
 def _inverse(J):

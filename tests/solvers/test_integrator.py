@@ -188,8 +188,13 @@ def test_generalized_alpha_progress(capsys):
     assert 50 <= len(lines) <= 101, lines
     assert lines[-1] == "generalized-alpha: t = 1 s of 1 s (100 %)", lines[-1]
     assert "generalized-alpha: t = 0.5 s of 1 s (50 %)" in lines
-    np.testing.assert_array_equal(shown.q, plain.q)
-    np.testing.assert_array_equal(shown.q_end, plain.q_end)
+    # the same steps; the two programs may differ in XLA's fusions, so by round-off
+    # (measured: 1.7e-16 of 0.5 after 500 steps)
+    np.testing.assert_allclose(shown.q, plain.q, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(shown.q_end, plain.q_end, rtol=1e-13, atol=1e-15)
+    assert int(shown.stats["num_residual_evaluations"]) == int(
+        plain.stats["num_residual_evaluations"]
+    )
 
     def angle(q0, progress):
         y = (jnp.reshape(q0, (1,)), jnp.zeros(1))
