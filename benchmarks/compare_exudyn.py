@@ -21,9 +21,9 @@ transverse deflection over 0-20 s) and the ratios of the issue's targets:
   Exudyn's ANCF cable with as many elements and the given steps (issue 17 goal 2);
 - a --batch ``jax.vmap`` over the final hub rate: time per variant against Exudyn's run;
   with --sharded also split over one XLA CPU device per core (``jflex.studies.sharded_map``
-  with ``--xla_force_host_platform_device_count`` set to the core count: off by default, as
-  256-member batches over 2 forced devices on 2 cores stalled, idle, in both runs tried;
-  32 members: 147 ms per variant against 213 ms unsharded);
+  with ``--xla_force_host_platform_device_count`` set to the core count, for the whole
+  process: the single runs use the first device; each device runs its members on its own
+  thread beside jflex's one XLA thread, :mod:`jflex._threads`);
 - ``jax.grad`` of a trajectory loss (mean squared tip error against the reference) with
   respect to 4 parameters (E, rho, I, omega_s) against one forward run of the same loss;
 - the spatial manipulator's whole job (build, static equilibrium, compile, run 3 s with

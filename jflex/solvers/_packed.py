@@ -6,7 +6,8 @@ a value still live outside it, cannot be updated in place). Newton's loop and th
 loop carry dozens of counters, flags, times and norms; each costs kernels and copies at a
 few tens of nanoseconds each, where a small model's whole step is a few hundred kernels.
 Packed into one vector per dtype, the scalar updates fuse into fewer kernels and the
-copies are one per dtype (benchmarks/RESULTS.md). The values are the same bit for bit.
+copies are one per dtype (benchmarks/RESULTS.md). The arithmetic is the same (the
+spin-up's trajectories are the same bit for bit).
 """
 
 from __future__ import annotations
