@@ -232,13 +232,17 @@ def _after(x):
     return jnp.tensordot(upper, x, axes=1)
 
 
+# the bending coordinates' rows of the (12,) element identity: x @ rows places a vector
+# on them into the element's 12 coordinates (a product with a constant 0/1 matrix, which
+# XLA's CPU code runs as one or two kernels, where slices and zeros were one per
+# coordinate; exact)
+_BENDING_ROWS = np.eye(N_ELEM_DOF)[np.asarray(BENDING)]  # (8, 12)
+
+
 def _widen(x):
     """Vectors on the bending coordinates (..., 8) as element vectors (..., 12), zero on
-    the others (slices and zeros, which XLA fuses into the consumer)."""
-    zero = jnp.zeros_like(x[..., :1])
-    at = {int(k): i for i, k in enumerate(BENDING)}
-    cols = [x[..., at[k] : at[k] + 1] if k in at else zero for k in range(N_ELEM_DOF)]
-    return jnp.concatenate(cols, axis=-1)
+    the others."""
+    return jnp.einsum("...a,ai->...i", x, jnp.asarray(_BENDING_ROWS, dtype=x.dtype))
 
 
 def _element_rows(beam: Beam, *vectors):
