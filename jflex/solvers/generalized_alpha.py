@@ -560,8 +560,15 @@ def integrate(
     _, _, _, beta = method.coefficients()
     t0, t_final = bounds[0], bounds[-1]
     eps = 1e-12 * jnp.maximum(1.0, jnp.abs(t_final))
-    stops = jnp.concatenate([ts, bounds])
     interior = bounds[1:-1]
+    # The stops (save times, driver jumps, the end) sorted, with a sentinel, and for each
+    # the index of the first later one (beyond eps): the loop carries the index of the
+    # next stop and of the next save time instead of searching all of them every step. A
+    # step that reaches a stop ends exactly on it (`_step_to`), and none passes one.
+    stops = jnp.concatenate([jnp.sort(jnp.concatenate([ts, bounds])), jnp.full(1, jnp.inf)])
+    after_stop = jnp.searchsorted(stops, stops + eps, side="right")
+    ts_end = jnp.concatenate([ts, jnp.full(1, jnp.inf)])
+    after_save = jnp.searchsorted(ts_end, ts_end + eps, side="right")
 
     # The consistent accelerations (at the start and after a driver jump) come from the
     # step's own Newton solve with h = 0, where the residual is M q'' + C_q^T lambda - Q
@@ -625,6 +632,9 @@ def integrate(
         trusted=izero,  # steps in a row solved with no new measurement of that rate
         calm=izero,  # fixed steps: steps accepted since the step was last halved or doubled
         halved=izero,  # fixed steps: failed steps repeated at half the step
+        # the first stop and the first save time later than t (beyond eps)
+        next_stop=jnp.searchsorted(stops, t0 + eps, side="right").astype(izero.dtype),
+        next_save=jnp.searchsorted(ts_end, t0 + eps, side="right").astype(izero.dtype),
         pending=pending0,
     )
 
@@ -635,7 +645,7 @@ def integrate(
         """The next step from c: its time, step and root (Newton, no gradients), from the
         matrix Jinv where `reuse`, else from a new one."""
         t, h = c["t"], c["h"]
-        nxt = jnp.min(jnp.where(stops > t + eps, stops, jnp.inf))
+        nxt = stops[c["next_stop"]]
         h_eff, t1 = _step_to(t, h, nxt, jnp.where)
         init = c["init"]  # an h = 0 solve for the consistent accelerations at t
         h_eff, t1 = jnp.where(init, 0.0, h_eff), jnp.where(init, t, t1)
@@ -733,9 +743,9 @@ def integrate(
         # save times, so a step passes at most one; repeated times are filled in below).
         # `ys` is a write-only buffer of the loop: neither rewritten every step nor kept
         # in the reverse-mode checkpoints.
-        i_save = jnp.minimum(jnp.searchsorted(ts, t + eps, side="right"), ts.shape[0] - 1)
-        hit = keep & (ts[i_save] > t + eps) & (ts[i_save] <= t1 + eps)
-        ys = c["ys"].at[i_save].set(y_new, pred=hit)
+        i_save = c["next_save"]
+        hit = keep & (ts_end[i_save] <= t1 + eps)
+        ys = c["ys"].at[jnp.minimum(i_save, ts.shape[0] - 1)].set(y_new, pred=hit)
         take_state = accept  # a stopped run reports the state where it stopped
         state = jax.tree.map(
             lambda x_new, x_old: jnp.where(take_state, x_new, x_old),
@@ -775,6 +785,12 @@ def integrate(
             ),
             calm=jnp.where(valid, calm, c["calm"]),
             halved=c["halved"] + (valid & retry).astype(izero.dtype),
+            next_stop=jnp.where(
+                accept & (stops[c["next_stop"]] <= t1 + eps),
+                after_stop[c["next_stop"]],
+                c["next_stop"],
+            ),
+            next_save=jnp.where(hit, after_save[i_save], i_save),
         )
         return new, pd["Jinv"], reuse
 

@@ -391,3 +391,23 @@ def test_nearby_step_sizes_and_end_times_share_a_compilation():
     assert compiled._cache_size() == n
     jflex.simulate(model, 1.4, n_save=3, solver=GA(dt=0.03))  # 49 + 66 -> 120
     assert compiled._cache_size() == n + 1
+
+
+def test_repeated_and_off_grid_save_times(model, y0):
+    """Save times repeated, off the step grid and at the start: each row is the state at
+    its time (the loop carries the index of its next save time and next stop): repeated
+    times give equal rows, the rows equal those of the run with each time once, and the
+    off-grid time is a stop of the steps, within generalized-alpha's error of the index-1
+    route at 1e-11 (measured 2.2e-6 at h = 4e-3; a row one step off would be ~1e-2 away)."""
+    ts = np.asarray([0.0, 0.0, 0.1, 0.1, 0.137, 0.25, 0.25, 0.25, T1])
+    run = lambda t: jflex.simulate(model, T1, y0=y0, ts=t, solver=GA(dt=4e-3))
+    rep, once = run(ts), run(np.unique(ts))
+    q_rep, q_once = np.asarray(rep.q), np.asarray(once.q)
+    index = np.searchsorted(np.unique(ts), ts)
+    np.testing.assert_array_equal(q_rep, q_once[index])
+    ref = jflex.simulate(
+        model, T1, y0=y0, ts=np.unique(ts), solver=jflex.solvers.Explicit(rtol=1e-11, atol=1e-13)
+    )
+    np.testing.assert_allclose(q_once, np.asarray(ref.q), atol=1e-5)
+    assert np.max(np.abs(q_once[3] - q_once[2])) > 1e-3  # the state moved between them
+    assert int(rep.stats["num_steps"]) == int(once.stats["num_steps"])
