@@ -21,9 +21,8 @@ transverse deflection over 0-20 s) and the ratios of the issue's targets:
   Exudyn's ANCF cable with as many elements and the given steps (issue 17 goal 2);
 - a --batch ``jax.vmap`` over the final hub rate: time per variant against Exudyn's run;
   with --sharded also split over one XLA CPU device per core (``jflex.studies.sharded_map``
-  with ``--xla_force_host_platform_device_count`` set to the core count, for the whole
-  process: the single runs use the first device; each device runs its members on its own
-  thread beside jflex's one XLA thread, :mod:`jflex._threads`);
+  in a child process with ``--xla_force_host_platform_device_count`` set to the core count;
+  each device runs its members on a thread of its own);
 - ``jax.grad`` of a trajectory loss (mean squared tip error against the reference) with
   respect to 4 parameters (E, rho, I, omega_s) against one forward run of the same loss;
 - the spatial manipulator's whole job (build, static equilibrium, compile, run 3 s with
@@ -43,12 +42,11 @@ import sys
 
 os.environ["JFLEX_NO_CACHE"] = "1"  # this process measures compilation itself
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-# --sharded: one XLA CPU device per core for the batch (single runs use the first device)
-if "--sharded" in sys.argv and "device_count" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (
-        os.environ.get("XLA_FLAGS", "")
-        + f" --xla_force_host_platform_device_count={os.cpu_count() or 1}"
-    )
+# the child of --sharded: one XLA CPU device per core for the sharded batch alone (in
+# this process, a single run on the first of 2 devices ran up to 1.7x slower)
+DEVICES_FLAG = f"--xla_force_host_platform_device_count={os.cpu_count() or 1}"
+if "--sharded-child" in sys.argv and "device_count" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + " " + DEVICES_FLAG
 
 import argparse  # noqa: E402
 import json  # noqa: E402
@@ -339,8 +337,12 @@ def main(argv=None):
     )
     p.add_argument("--json", type=Path)
     p.add_argument(
-        "--sharded", action="store_true", help="also time the batch sharded over the cores"
+        "--sharded",
+        action="store_true",
+        help="also time the batch sharded over the cores (in a child process with one XLA "
+        "CPU device per core)",
     )
+    p.add_argument("--sharded-child", action="store_true", help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     R = {"elements": a.elements, "batch_size": a.batch, "repeats": a.repeats}
     R["argv"] = list(sys.argv[1:] if argv is None else argv)
@@ -489,6 +491,21 @@ def main(argv=None):
             )
 
     save()
+    if a.sharded_child:  # only the sharded batch, reported in --json
+        omegas = jnp.linspace(5.0, 7.0, a.batch)
+        fs = lambda w: tip_history(model, {**params, "omega_s": w}, ts, solver)
+        vs, first_s, _ = timed(jflex.studies.sharded_map, fs, omegas)
+        sw, sc = median_times(jflex.studies.sharded_map, fs, omegas, repeats=max(1, a.repeats - 1))
+        R["batch_sharded"] = dict(
+            wall=sw,
+            cpu=sc,
+            per_variant=sw / a.batch,
+            first_call=first_s,
+            devices=jax.device_count(),
+            values=np.asarray(vs).tolist(),
+        )
+        save()
+        return R
     if "batch" not in a.skip:
         omegas = jnp.linspace(5.0, 7.0, a.batch)
         fb = jax.jit(jax.vmap(lambda w: tip_history(model, {**params, "omega_s": w}, ts, solver)))
@@ -513,27 +530,25 @@ def main(argv=None):
             f"its single run: {dev:.1e} m"
         )
         runs = [("vmap, 1 device", bw)]
-        if a.sharded and jax.device_count() > 1:
-            fs = lambda w: tip_history(model, {**params, "omega_s": w}, ts, solver)
-            vs, first_s, _ = timed(jflex.studies.sharded_map, fs, omegas)
-            sw, sc = median_times(
-                jflex.studies.sharded_map, fs, omegas, repeats=max(1, a.repeats - 1)
-            )
-            dev_s = float(np.max(np.abs(np.asarray(vs) - np.asarray(vb))))
-            R["batch_sharded"] = dict(
-                wall=sw,
-                cpu=sc,
-                per_variant=sw / a.batch,
-                first_call=first_s,
-                devices=jax.device_count(),
-                vs_vmap=dev_s,
-            )
+        if a.sharded and (os.cpu_count() or 1) > 1:
+            with tempfile.TemporaryDirectory() as tmp:
+                js = Path(tmp) / "sharded.json"
+                args = ["--sharded-child", "--json", str(js), "--batch", str(a.batch)]
+                args += ["--elements", str(a.elements), "--repeats", str(a.repeats)]
+                args += ["--solver", a.solver, "--dt", str(a.dt), "--newton-tol", str(a.newton_tol)]
+                args += ["--skip", "modeling", "exudyn", "run", "fifty", "grad", "manipulator"]
+                subprocess.run([sys.executable, __file__, *args], check=True)
+                bs = json.loads(js.read_text())["batch_sharded"]
+            vs = np.asarray(bs.pop("values"))
+            bs["vs_vmap"] = dev_s = float(np.max(np.abs(vs - np.asarray(vb))))
+            R["batch_sharded"] = bs
+            sw, sc, nd = bs["wall"], bs["cpu"], bs["devices"]
             print(
-                f"sharded over {jax.device_count()} CPU devices (one per core): {sw:.2f} s "
+                f"sharded over {nd} CPU devices (one per core, in a child process): {sw:.2f} s "
                 f"(cpu {sc:.2f} s), {1e3 * sw / a.batch:.1f} ms per variant; against the "
                 f"vmap batch: {dev_s:.1e} m"
             )
-            runs.append((f"sharded, {jax.device_count()} devices", sw))
+            runs.append((f"sharded, {nd} devices", sw))
         if "exudyn_run" in R:
             for name, ex in (
                 ("the issue's", R["exudyn_run"]),
