@@ -129,7 +129,10 @@ def _point_data(beam: Beam, q_f, q_f_dot, q_f_ddot=None):
     # N_p q_f_ddot: within the element up to the Gauss point, plus before the element
     ng = ops.shortening.shape[1]
     G, Ge = ops.bending_shortening, ops.bending_element_shortening  # (ne, [ng,] 8, 8)
-    d, dd = rows[0][:, BENDING], rows[1][:, BENDING]
+    # the bending coordinates by a product (a gather's transpose, in reverse mode, is a
+    # scatter, which XLA's CPU code runs as a loop of a few kernels per coordinate)
+    bent = jnp.einsum("kei,ai->kea", rows, jnp.asarray(_BENDING_ROWS, dtype=rows.dtype))
+    d, dd = bent[0], bent[1]
     G_d = jnp.einsum("egab,eb->ega", G, d)  # (ne, ng, 8)
     G_dd = jnp.einsum("egab,eb->ega", G, dd)
     Ge_d = jnp.einsum("eab,eb->ea", Ge, d)  # (ne, 8)
@@ -142,7 +145,7 @@ def _point_data(beam: Beam, q_f, q_f_dot, q_f_ddot=None):
             parts.append(-jnp.sum(x2 * g_d, axis=-1))
         return jnp.stack(parts, axis=-1)
 
-    d2 = None if q_f_ddot is None else rows[2][:, BENDING]
+    d2 = None if q_f_ddot is None else bent[2]
     whole = forms(Ge_d, Ge_dd, d, dd, d2)  # (ne, 3 or 4)
     inside = forms(G_d, G_dd, d[:, None], dd[:, None], None if d2 is None else d2[:, None])
     x_part = jnp.repeat(inside + _before(whole)[:, None, :], n_points // ng, axis=1)
@@ -232,10 +235,10 @@ def _after(x):
     return jnp.tensordot(upper, x, axes=1)
 
 
-# the bending coordinates' rows of the (12,) element identity: x @ rows places a vector
-# on them into the element's 12 coordinates (a product with a constant 0/1 matrix, which
-# XLA's CPU code runs as one or two kernels, where slices and zeros were one per
-# coordinate; exact)
+# the bending coordinates' rows of the (12,) element identity: rows @ x picks them from an
+# element vector, x @ rows places a vector on them into the 12 coordinates (products with
+# a constant 0/1 matrix, which XLA's CPU code runs as one or two kernels, where slices and
+# zeros, or a gather's transpose, were a few per coordinate; exact)
 _BENDING_ROWS = np.eye(N_ELEM_DOF)[np.asarray(BENDING)]  # (8, 12)
 
 
