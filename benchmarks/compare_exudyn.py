@@ -292,6 +292,20 @@ def exudyn_spin_up_timed(n_elements, steps, repeats, t_ref, v_ref):
     return ws, cs, float(np.max(np.abs(np.interp(t_ref, t, vx) - v_ref)))
 
 
+def sharded_batch(a):
+    """The --sharded batch's figures from a child process with one CPU device per core
+    (`--sharded-child`, its output captured), or why there are none."""
+    with tempfile.TemporaryDirectory() as tmp:
+        js = Path(tmp) / "sharded.json"
+        args = ["--sharded-child", "--json", str(js), "--batch", str(a.batch)]
+        args += ["--elements", str(a.elements), "--repeats", str(a.repeats)]
+        args += ["--solver", a.solver, "--dt", str(a.dt), "--newton-tol", str(a.newton_tol)]
+        args += ["--skip", "modeling", "exudyn", "run", "fifty", "grad", "manipulator"]
+        child = subprocess.run([sys.executable, __file__, *args], capture_output=True, text=True)
+        found = json.loads(js.read_text()).get("batch_sharded") if js.exists() else None
+    return found or f"the child process failed: {child.stderr.strip()[-1000:]}"
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -530,15 +544,11 @@ def main(argv=None):
             f"its single run: {dev:.1e} m"
         )
         runs = [("vmap, 1 device", bw)]
-        if a.sharded and (os.cpu_count() or 1) > 1:
-            with tempfile.TemporaryDirectory() as tmp:
-                js = Path(tmp) / "sharded.json"
-                args = ["--sharded-child", "--json", str(js), "--batch", str(a.batch)]
-                args += ["--elements", str(a.elements), "--repeats", str(a.repeats)]
-                args += ["--solver", a.solver, "--dt", str(a.dt), "--newton-tol", str(a.newton_tol)]
-                args += ["--skip", "modeling", "exudyn", "run", "fifty", "grad", "manipulator"]
-                subprocess.run([sys.executable, __file__, *args], check=True)
-                bs = json.loads(js.read_text())["batch_sharded"]
+        bs = sharded_batch(a) if a.sharded and (os.cpu_count() or 1) > 1 else None
+        if isinstance(bs, str):  # recorded; the other parts go on
+            R["batch_sharded"] = bs
+            print(f"sharded batch: {bs}")
+        elif bs is not None:
             vs = np.asarray(bs.pop("values"))
             bs["vs_vmap"] = dev_s = float(np.max(np.abs(vs - np.asarray(vb))))
             R["batch_sharded"] = bs

@@ -2,13 +2,15 @@
 
 XLA's CPU client runs the kernels of a program on an intra-op thread pool of one thread
 per core, and its thunk executor hands independent kernels to other threads of that pool.
-jflex's time loops are hundreds of small kernels a step (a few microseconds each, or
-less), where handing one to another thread costs more than the kernel, and on 2 cores a
-process sometimes ran its kernels at half speed throughout (1 in 6). With a pool of one
-thread, a 50-element spin-up runs in 0.25 s instead of 0.30-0.37 s, steadily, ``jax.grad``
-of a trajectory loss costs the same in every process, a 256-member ``vmap`` batch no more
-than with two threads, and compilation is as fast (benchmarks/RESULTS.md, "One XLA
-thread"). Batches use the cores as devices instead: one CPU device per core
+jflex's time loops are hundreds of small kernels a step (tens of nanoseconds each),
+where handing one to another thread costs more than the kernel, and on 2 cores a process
+sometimes ran its kernels at half speed throughout (1 in 6). Measured on 2 cores (up to
+50 elements), with a pool of one thread a 50-element spin-up runs in 0.25 s instead of
+0.30-0.35 s, steadily, ``jax.grad`` of a trajectory loss costs the same in every process,
+and compilation is as fast; but an unsharded 256-member ``vmap`` batch runs up to 20 %
+slower (15.7 ms a variant against 12.8-16.1 ms) and ``jax.jacfwd`` with 4 tangents 25 %
+slower (benchmarks/RESULTS.md, "One XLA thread"). The setting is the whole process's, any
+JAX work in it included. Batches use the cores as devices instead: one CPU device per core
 (``jax.config.update("jax_num_cpu_devices", n)`` before JAX starts, or
 ``XLA_FLAGS=--xla_force_host_platform_device_count=n``) and
 :func:`jflex.studies.sharded_map`, whose members do not share kernels.
@@ -16,9 +18,10 @@ thread"). Batches use the cores as devices instead: one CPU device per core
 :func:`install` sets ``PJRT_NPROC=1`` (the pool size that XLA's CPU client reads, as it
 reads Google's ``NPROC``, when JAX starts its backend: the first computation, or
 ``jax.devices()``), so it acts only where jflex is imported before that. It leaves the
-environment alone where ``PJRT_NPROC`` or ``NPROC`` is already set (the user's choice), and
-where ``JFLEX_XLA_THREAD_POOL=1`` asks for XLA's own pool (:mod:`jflex.settings`), which
-also drops the value that jflex set in a parent process (marked by :data:`ADDED`).
+environment alone where ``PJRT_NPROC`` or ``NPROC`` is already set (the user's choice: a
+value that jflex set in a parent process, marked by :data:`ADDED`, is dropped beside a
+user's ``NPROC``, which XLA would read after it), and where ``JFLEX_XLA_THREAD_POOL=1`` asks
+for XLA's own pool (:mod:`jflex.settings`), which also drops the parent's value.
 """
 
 from __future__ import annotations
@@ -43,12 +46,14 @@ def install(keep_xla_default: bool = False) -> str:
     records in :data:`state` what was done."""
     global state
     ours = os.environ.get(ADDED) == VALUE and os.environ.get(NAME) == VALUE
-    users = [] if ours else [k for k in (NAME, "NPROC") if k in os.environ]
+    users = [k for k in (NAME, "NPROC") if k in os.environ and not (ours and k == NAME)]
     started = _started()
     if isinstance(started, str):
         state = started
     elif users:
-        state = f"{users[0]}={os.environ[users[0]]}'s"
+        if ours and not started:  # a parent's value would hide the user's NPROC from XLA
+            del os.environ[NAME], os.environ[ADDED]
+        state = f"XLA's, sized by the user's {users[0]}={os.environ[users[0]]!r}"
     elif keep_xla_default and ours and started:
         state = "one thread (JAX's backend was started before jflex could drop PJRT_NPROC)"
     elif keep_xla_default:

@@ -26,10 +26,11 @@ a reason and each with an environment variable (read at import) that leaves it o
   ``XLA_FLAGS`` that already names it is left alone. Child processes inherit it.
 - **one XLA CPU thread** (``PJRT_NPROC=1``, :mod:`jflex._threads`);
   ``JFLEX_XLA_THREAD_POOL=1`` keeps XLA's pool of one thread per core. jflex's time loops
-  are many small kernels, which a second thread slows: a 50-element spin-up runs 20-30 %
-  faster and steadily with one, batches no slower (sharded over one CPU device per core,
-  :func:`jflex.studies.sharded_map`, they use the cores). Acts, like the flag above, only
-  before JAX's backend starts; a ``PJRT_NPROC`` or ``NPROC`` already set is left alone.
+  are many small kernels, which a second thread slows: on 2 cores a 50-element spin-up
+  takes 15-28 % less time, steadily, with one; an unsharded ``vmap`` batch up to 20 % and
+  ``jax.jacfwd`` 25 % more (sharded over one CPU device per core,
+  :func:`jflex.studies.sharded_map`, a batch uses the cores). Acts, like the flag above,
+  only before JAX's backend starts; a ``PJRT_NPROC`` or ``NPROC`` already set is left alone.
 
 While tracing ``simulate`` jflex also sets equinox's run-time error mode to ``"nan"`` (only
 inside that trace, :func:`jflex._cache.no_runtime_checks_in_trace`), so that the program has

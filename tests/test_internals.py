@@ -354,23 +354,21 @@ _POOL = (
 
 def test_one_xla_thread_by_default_and_xlas_pool_on_request():
     """XLA's own pool, counted in two fresh processes: one thread where jflex sets
-    PJRT_NPROC, one per core with JFLEX_XLA_THREAD_POOL=1 (whose child drops the value this
-    process passes on)."""
-    if _pool_threads() is None:
-        pytest.skip("no /proc to count threads in")
+    PJRT_NPROC, one per core with JFLEX_XLA_THREAD_POOL=1 (inheriting the value from a
+    parent and dropping it are test_thread_install_sets_marks_drops_or_leaves's)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    if _pool_threads() is None or cores < 2:
+        pytest.skip("no /proc to count threads in, or one core: both pools have one thread")
     counts = {}
     for opt in ("0", "1"):
         env = dict(os.environ, JFLEX_XLA_THREAD_POOL=opt, JFLEX_NO_CACHE="1")
-        env.pop("NPROC", None)
-        if env.get(_threads.ADDED) != _threads.VALUE:
-            env.pop(_threads.NAME, None)  # not jflex's: this test's children choose
+        for k in ("NPROC", _threads.NAME, _threads.ADDED):  # the child sets it afresh
+            env.pop(k, None)
         env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "tests"), str(ROOT)])
         state, counts[opt] = json.loads(_python(["-c", _POOL], env).strip().splitlines()[-1])
         assert state == ("one thread" if opt == "0" else "XLA's (JFLEX_XLA_THREAD_POOL=1)")
     assert counts["0"] == 1
-    # XLA sizes its own pool by the cores this process may run on
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    assert counts["1"] == cores
+    assert counts["1"] == cores  # XLA sizes its own pool by the cores it may run on
 
 
 def test_thread_install_sets_marks_drops_or_leaves(monkeypatch):
@@ -386,12 +384,16 @@ def test_thread_install_sets_marks_drops_or_leaves(monkeypatch):
     assert _threads.NAME not in os.environ and _threads.ADDED not in os.environ
     # the user's own pool size, by either variable, is left alone (and reported)
     monkeypatch.setenv("NPROC", "4")
-    assert _threads.install() == "NPROC=4's" and _threads.NAME not in os.environ
+    assert _threads.install() == "XLA's, sized by the user's NPROC='4'"
+    assert _threads.NAME not in os.environ
     monkeypatch.setenv(_threads.NAME, "1")  # the user's 1, unmarked: not dropped
-    assert _threads.install(keep_xla_default=True) == "PJRT_NPROC=1's"
+    assert _threads.install(keep_xla_default=True) == "XLA's, sized by the user's PJRT_NPROC='1'"
     assert os.environ[_threads.NAME] == "1"
+    # a parent jflex's value beside the user's NPROC (which XLA reads second) is dropped
+    monkeypatch.setenv(_threads.ADDED, "1")
+    assert _threads.install() == "XLA's, sized by the user's NPROC='4'"
+    assert _threads.NAME not in os.environ and _threads.ADDED not in os.environ
     # once the backend runs, XLA has sized its pool: nothing is set
-    monkeypatch.delenv(_threads.NAME)
     monkeypatch.delenv("NPROC")
     monkeypatch.setattr(_internals, "backends_started", lambda: True)
     assert _threads.install().startswith("XLA's (JAX's backend was started")

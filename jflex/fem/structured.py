@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -131,7 +132,7 @@ def _point_data(beam: Beam, q_f, q_f_dot, q_f_ddot=None):
     G, Ge = ops.bending_shortening, ops.bending_element_shortening  # (ne, [ng,] 8, 8)
     # the bending coordinates by a product (a gather's transpose, in reverse mode, is a
     # scatter, which XLA's CPU code runs as a loop of a few kernels per coordinate)
-    bent = jnp.einsum("kei,ai->kea", rows, jnp.asarray(_BENDING_ROWS, dtype=rows.dtype))
+    bent = _picked(rows)
     d, dd = bent[0], bent[1]
     G_d = jnp.einsum("egab,eb->ega", G, d)  # (ne, ng, 8)
     G_dd = jnp.einsum("egab,eb->ega", G, dd)
@@ -238,14 +239,23 @@ def _after(x):
 # the bending coordinates' rows of the (12,) element identity: rows @ x picks them from an
 # element vector, x @ rows places a vector on them into the 12 coordinates (products with
 # a constant 0/1 matrix, which XLA's CPU code runs as one or two kernels, where slices and
-# zeros, or a gather's transpose, were a few per coordinate; exact)
+# zeros, or a gather's transpose, were a few per coordinate; exact at the highest
+# precision, which keeps accelerators' float32 products from rounding them; a NaN or inf
+# anywhere in the element vector spreads to all its bending coordinates)
 _BENDING_ROWS = np.eye(N_ELEM_DOF)[np.asarray(BENDING)]  # (8, 12)
 
 
 def _widen(x):
     """Vectors on the bending coordinates (..., 8) as element vectors (..., 12), zero on
     the others."""
-    return jnp.einsum("...a,ai->...i", x, jnp.asarray(_BENDING_ROWS, dtype=x.dtype))
+    rows = jnp.asarray(_BENDING_ROWS, dtype=x.dtype)
+    return jnp.einsum("...a,ai->...i", x, rows, precision=jax.lax.Precision.HIGHEST)
+
+
+def _picked(x):
+    """The bending coordinates (..., 8) of element vectors (..., 12)."""
+    rows = jnp.asarray(_BENDING_ROWS, dtype=x.dtype)
+    return jnp.einsum("...i,ai->...a", x, rows, precision=jax.lax.Precision.HIGHEST)
 
 
 def _element_rows(beam: Beam, *vectors):

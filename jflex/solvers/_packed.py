@@ -42,8 +42,14 @@ class Layout:
         for x, slot in zip(leaves, self.slots):
             if slot is None:
                 arrays.append(x)
-            else:
-                groups[slot[0]][slot[1]] = jnp.asarray(x, dtype=slot[0])
+                continue
+            # as lax.while_loop does, refuse a scalar whose type changed (no silent cast)
+            if jnp.ndim(x) != 0 or jnp.dtype(jnp.result_type(x)).name != slot[0]:
+                raise TypeError(
+                    f"packed while loop: a carried scalar of {slot[0]} came back as "
+                    f"{jnp.result_type(x)} of shape {jnp.shape(x)}"
+                )
+            groups[slot[0]][slot[1]] = jnp.asarray(x)
         return arrays, {d: jnp.stack(v) for d, v in groups.items()}
 
     def unpack(self, packed, scalars: bool = True):
@@ -66,12 +72,14 @@ def while_loop(
 ):
     """``loop(cond, body, init)`` (default ``jax.lax.while_loop``) with the scalars of the
     carry packed (see the module docstring); `body` returns a carry of the same structure,
-    shapes and dtypes. A ``buffers`` keyword (equinox's while loop) is given the carry
-    with the packed carry's own array leaves and None for its scalars."""
+    shapes and dtypes (a scalar whose type changed raises TypeError, as in lax). A
+    ``buffers`` keyword (equinox's while loop) is given the carry with the packed carry's
+    own array leaves and None for its scalars: a buffer must be an array."""
     init = jax.tree.map(jnp.asarray, init)
     layout = Layout(init)
     if "buffers" in loop_kwargs:
         buffers = loop_kwargs["buffers"]
+
         loop_kwargs["buffers"] = lambda p: buffers(layout.unpack(p, scalars=False))
     out = (loop or jax.lax.while_loop)(
         lambda p: cond(layout.unpack(p)),

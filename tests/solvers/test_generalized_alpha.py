@@ -404,7 +404,11 @@ def test_repeated_and_off_grid_save_times(model, y0):
     rep, once = run(ts), run(np.unique(ts))
     q_rep, q_once = np.asarray(rep.q), np.asarray(once.q)
     index = np.searchsorted(np.unique(ts), ts)
-    np.testing.assert_array_equal(q_rep, q_once[index])
+    for i in range(1, len(ts)):  # a repeated time's rows are copies of one saved state
+        if ts[i] == ts[i - 1]:
+            np.testing.assert_array_equal(q_rep[i], q_rep[i - 1])
+    # the same steps in two programs (which XLA may fuse differently): by round-off
+    np.testing.assert_allclose(q_rep, q_once[index], rtol=0, atol=1e-13)
     ref = jflex.simulate(
         model, T1, y0=y0, ts=np.unique(ts), solver=jflex.solvers.Explicit(rtol=1e-11, atol=1e-13)
     )

@@ -6,6 +6,7 @@ import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from jflex.solvers import _packed
 
@@ -78,3 +79,13 @@ def test_the_compiled_loop_carries_one_buffer_per_scalar_dtype():
     line = next(ln for ln in hlo.splitlines() if "stablehlo.while" in ln)
     # x, hist; then (t, h) as f64[2], k as i64[1] (or i32[1]), (done, any_neg) as i1[2]
     assert line.count("%iterArg") == 5, line
+
+
+def test_a_scalar_whose_type_changes_is_refused():
+    """As lax.while_loop refuses a carry whose type changes, the packed loop does, rather
+    than casting it into its dtype's vector (a float counter truncated to 0 would never
+    advance)."""
+    init = dict(k=jnp.asarray(0), x=jnp.zeros(3))
+    for bad in (lambda c: dict(c, k=c["k"] + 0.25), lambda c: dict(c, k=c["k"] > 0)):
+        with pytest.raises(TypeError, match="carried scalar of int"):
+            _packed.while_loop(lambda c: c["k"] < 3, bad, init)
