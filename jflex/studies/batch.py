@@ -16,11 +16,14 @@ gathered to every process (an allgather; CPUs use gloo, jax 0.10's
 one CPU device each (tests/studies/test_distributed.py): the gathered batch equals a
 single-process ``jax.vmap`` to round-off.
 
-One CPU split into several devices (``XLA_FLAGS=--xla_force_host_platform_device_count=N``)
-is a test set-up more than a speed-up: the devices share the cores. On a 2-core machine
-(jax 0.10.2) a 256-member spin-up batch over 2 such devices stalled, idle, inside XLA (both
-pool threads waiting in jaxlib's batched LAPACK triangular solves), the deadlock that
-:mod:`jflex._lapack` avoids; with it the 256 members finish.
+One CPU split into one device per core (``jax.config.update("jax_num_cpu_devices", n)``
+before JAX starts, or ``XLA_FLAGS=--xla_force_host_platform_device_count=n``) is how a batch
+uses the cores, since jflex runs XLA's kernels on one thread (:mod:`jflex._threads`): a
+256-member spin-up batch over 2 devices on 2 cores took 9.7 ms a variant against 15.6 ms
+as one ``vmap`` (benchmarks/RESULTS.md). Run single trajectories in a process of one
+device: there, a 3-element run took up to 1.7x longer beside a second device. Before
+:mod:`jflex._lapack`, such a batch stalled, idle, inside XLA (both pool threads waiting in
+jaxlib's batched LAPACK triangular solves); with it the 256 members finish.
 """
 
 from __future__ import annotations
