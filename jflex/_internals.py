@@ -238,10 +238,21 @@ def backends_started() -> bool:
             "jax._src.xla_bridge.backends_are_initialized",
             "jax",
             JAX_WRITTEN_FOR,
-            "jflex cannot tell whether XLA still reads XLA_FLAGS and keeps XLA's fusion "
-            "emitters (set JFLEX_XLA_FUSION_EMITTERS=1 to choose that and silence this warning)",
+            "jflex cannot tell whether XLA still reads XLA_FLAGS and PJRT_NPROC, and keeps "
+            "XLA's fusion emitters and thread pool (set JFLEX_XLA_FUSION_EMITTERS=1 and "
+            "JFLEX_XLA_THREAD_POOL=1 to choose that and silence this warning)",
         ) from None
     return bool(started())
+
+
+def backends_started_or_why() -> bool | str:
+    """:func:`backends_started`, or, where jax cannot say, the state "XLA's (why)" that a
+    setting made before the backend starts reports (with an :class:`InternalsWarning`)."""
+    try:
+        return backends_started()
+    except MissingInternal as e:
+        warn(e)
+        return f"XLA's ({e})"
 
 
 def tracing() -> bool:

@@ -47,7 +47,7 @@ def install(keep_xla_default: bool = False) -> str:
     global state
     ours = os.environ.get(ADDED) == VALUE and os.environ.get(NAME) == VALUE
     users = [k for k in (NAME, "NPROC") if k in os.environ and not (ours and k == NAME)]
-    started = _started()
+    started = _internals.backends_started_or_why()
     if isinstance(started, str):
         state = started
     elif users:
@@ -69,12 +69,3 @@ def install(keep_xla_default: bool = False) -> str:
         os.environ[ADDED] = VALUE
         state = "one thread"
     return state
-
-
-def _started() -> bool | str:
-    """Whether JAX's backend has started, or why XLA's pool stays when jax cannot say."""
-    try:
-        return _internals.backends_started()
-    except _internals.MissingInternal as e:
-        _internals.warn(e)
-        return f"XLA's ({e})"

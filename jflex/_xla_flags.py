@@ -64,7 +64,7 @@ def install(keep_xla_default: bool = False) -> str:
     tokens = os.environ.get("XLA_FLAGS", "").split()
     ours = os.environ.get(ADDED) == FLAG and FLAG in tokens
     users = [] if ours else _named(tokens)
-    started = _started()
+    started = _internals.backends_started_or_why()
     if isinstance(started, str):
         state = started
     elif users:
@@ -91,12 +91,3 @@ def install(keep_xla_default: bool = False) -> str:
         os.environ[ADDED] = FLAG
         state = "legacy"
     return state
-
-
-def _started() -> bool | str:
-    """Whether JAX's backend has started, or why XLA's default stays when jax cannot say."""
-    try:
-        return _internals.backends_started()
-    except _internals.MissingInternal as e:
-        _internals.warn(e)
-        return f"XLA's ({e})"

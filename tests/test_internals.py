@@ -281,6 +281,13 @@ def test_a_jax_that_cannot_say_whether_its_backend_started_keeps_xlas(monkeypatc
     with pytest.warns(_internals.InternalsWarning, match="backends_are_initialized"):
         assert _xla_flags.install().startswith("XLA's (jax._src.xla_bridge")
     assert os.environ["XLA_FLAGS"] == ""
+    # the thread pool setting, which asks the same question, leaves the environment too
+    monkeypatch.setattr(_threads, "state", "not installed")
+    for k in (_threads.NAME, _threads.ADDED, "NPROC"):
+        monkeypatch.delenv(k, raising=False)
+    with pytest.warns(_internals.InternalsWarning, match="JFLEX_XLA_THREAD_POOL"):
+        assert _threads.install().startswith("XLA's (jax._src.xla_bridge")
+    assert _threads.NAME not in os.environ
 
 
 _COMPILE_SMALL = "import jax, jflex; jax.jit(lambda x: 2.0 * x + 1.0)(1.0)"
