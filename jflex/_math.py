@@ -36,16 +36,17 @@ def mm(a, b):
 
 
 def skew(v: Float[Array, "3"]) -> Float[Array, "3 3"]:
-    """Skew-symmetric matrix with ``skew(a) @ b == cross(a, b)``."""
-    z = jnp.zeros_like(v[0])
-    return jnp.stack(
-        [jnp.stack([z, -v[2], v[1]]), jnp.stack([v[2], z, -v[0]]), jnp.stack([-v[1], v[0], z])]
-    )
+    """Skew-symmetric matrix with ``skew(a) @ b == cross(a, b)``: ``EPS[i, j, k] v_j``, a
+    product with the constant Levi-Civita symbol and a sum (one fused kernel, whose
+    transpose in reverse mode is one too; built from the components, it was a pad per
+    entry there). Exact: every entry is one component, its sign flipped or zero."""
+    return jnp.sum(_EPS * v[None, :, None], axis=1)
 
 
 def vee(m: Float[Array, "3 3"]) -> Float[Array, "3"]:
-    """Inverse of :func:`skew` (takes the skew part of ``m``)."""
-    return 0.5 * jnp.stack([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+    """Inverse of :func:`skew` (takes the skew part of ``m``): ``1/2 EPS[i, j, k] m_kj``,
+    as :func:`skew` a product with the symbol and a sum."""
+    return 0.5 * jnp.sum(_EPS * m.T[None, :, :], axis=(1, 2))
 
 
 def _elementary_rotations():

@@ -109,7 +109,7 @@ class GeneralizedAlpha(AbstractIntegrator):
       two steps (True) or from the last step's.
     - `derivative_solve`: how reverse mode solves with the transposed Jacobian at each
       step's root: "refined" (default: Newton's iteration matrix refined by a few residual
-      vjps to 1e-10) or "exact" (the exact transposed Jacobian, built from N residual
+      vjps to `newton_rtol`, at least 1e-10) or "exact" (the exact transposed Jacobian, built from N residual
       vjps a step).
       Forward mode always uses the exact one.
     - `checkpoints`: reverse mode: how many step states the checkpointed loop keeps (more
@@ -381,10 +381,10 @@ def _newton(x0, J0inv, p, method, active=True, coloring=None, batched=False, sta
 # mode (the checkpointed loop) as a custom VJP, p_bar = -(dF/dp)^T J^-T x_bar. The
 # transposed solve refines Newton's iteration matrix Jinv (a few matrix-vector products
 # and residual vjps a step) instead of building the exact Jacobian (N vjps a step), to
-# 1e-10 relative: the same gradient to round-off for less work. One loop applies that
-# vjp for the refinements and for the exact fallback's columns, so the backward step
-# compiles the residual's transpose twice (that loop's and the parameters' cotangents)
-# and no jvp of it; the residual is traced once, under eqx.filter_jit, and every
+# Newton's own relative tolerance: the exact Jacobian's gradient to 5e-11 relative on the
+# spin-up (3e-12 at 1e-10) for less work. The backward step compiles the residual's
+# transpose three times (the refinement's loop, the exact fallback's, which runs only
+# where it is needed, and the parameters' cotangents) and no jvp of it; the residual is traced once, under eqx.filter_jit, and every
 # transformation reuses that trace (figures: benchmarks/bench_first_gradient.py).
 # Because the root enters as a value, the backward pass never repeats Newton (see
 # `integrate`: each step's root is solved one loop iteration ahead).
@@ -426,7 +426,7 @@ def _implicit_vjp_bwd(res, x_bar, perturbed, p_method, x, Jinv):
     # one linearisation of the residual at the root serves the transposed solve (x part)
     # and the parameters' cotangents (d part)
     _, vjp = jax.vjp(lambda x_, d: _residual(x_, *eqx.combine(d, static)), x, diff)
-    w, _ = _transposed_solve(lambda v: vjp(v)[0], Jinv.T, x_bar, p_method[1])
+    w, _ = _transposed_solve(lambda v: vjp(v)[0], Jinv, x_bar, p_method[1])
     # no cotangent (a masked step, whose point may be anything): none from it, not 0 * inf
     some = jnp.any(x_bar != 0)
     return jax.tree.map(lambda g: jnp.where(some, -g, 0.0), vjp(w)[1])
@@ -443,70 +443,87 @@ def _implicit(x, Jinv, p, method, mode):
 
 
 # the solves of the derivatives: refined until the correction, or the error it leaves at
-# the contraction rate of the last two corrections, is below _REFINE_RTOL |w| (max norms);
-# the exact matrix after _REFINE_MAX_STEPS corrections without that
+# the contraction rate of the last two corrections, is below newton_rtol |w| (max norms;
+# at least _REFINE_RTOL |w|); the exact matrix after _REFINE_MAX_STEPS corrections without
+# that
 _REFINE_RTOL = 1e-10
 _REFINE_MAX_STEPS = 12
-_REFINE, _BUILD, _DONE = 0, 1, 2
 
 
-def _transposed_solve(apply_JT, P, b, method: GeneralizedAlpha):
+def _transposed_solve(apply_JT, Jinv, b, method: GeneralizedAlpha):
     """(w, applications): w with J^T w = b, where ``apply_JT(v) = J^T v`` is a residual
-    vjp at the root and `P` ~ J^-T comes from Newton's iteration matrix at the root
-    (possibly stale); `applications` counts the vjps.
+    vjp at the root and `Jinv` ~ J^-1 is Newton's iteration matrix at the root (possibly
+    stale); `applications` counts the vjps.
 
-    Iterative refinement, w <- w + P (b - J^T w), contracts at Newton's own rate (I - P J^T
+    Iterative refinement, w <- w + P (b - J^T w) with P = Jinv^T (applied as a product
+    of a vector with Jinv: no transposed copy of the N x N matrix), contracts at Newton's own rate (I - P J^T
     has the spectrum of Newton's iteration matrix I - Jinv J, transposed), which Newton
     keeps below 0.25 by refreshing the matrix where two corrections measure more (at least
     every `newton_rate_steps` + 1 steps) and after `newton_max_age` steps: a few vjps
     instead of the N x N matrix. The refinement stops once its correction is below
-    `_REFINE_RTOL` |w|, or once the error left after it, estimated from the contraction
-    rate r of the last two corrections as correction r / (1 - r) (for r < 0.5), is: the
-    rate saves the corrections that only confirm a linear contraction. If neither happens
-    within `_REFINE_MAX_STEPS`, or P is missing (NaN),
-    or `method.derivative_solve` is "exact", J^T is built column by column (J^T e_k, N
-    vjps) and solved. One loop applies the vjp once an iteration (a refinement or a
-    column), so the compiled program holds one copy of it. b = 0 gives w = 0 without a
-    vjp (a masked step, whose point may be anything)."""
-    N = b.shape[0]
-    usable = jnp.all(jnp.isfinite(P)) & (method.derivative_solve != "exact")
+    ``newton_rtol |w|`` (at least `_REFINE_RTOL` |w|), or once the error left after it,
+    estimated from the contraction rate r of the last two corrections as correction r /
+    (1 - r) (for r < 0.5), is: the rate saves the corrections that only confirm a linear
+    contraction. Newton's tolerance because the root itself is known to it: the Jacobian
+    at the root found differs from that at the exact root by about as much, relative, so a
+    finer solve would not make the derivative more accurate (at the default 1e-8 it takes
+    2.2 vjps a step on the spin-up, at 1e-10 2.6). If neither happens within
+    `_REFINE_MAX_STEPS`, or Jinv is missing (NaN), or `method.derivative_solve` is "exact",
+    J^T is built column by column (J^T e_k, N vjps) and solved, in a loop of its own that
+    runs only where it is needed: the refinement's loop carries w and its scalars, not the
+    N x N matrix. b = 0 gives w = 0 without a vjp (a masked step, whose point may be
+    anything)."""
     zero = ~jnp.any(b != 0)
-    P = jnp.where(usable, P, 0.0)
-    phase0 = jnp.where(zero, _DONE, jnp.where(usable, _REFINE, _BUILD))
-    inf = jnp.asarray(jnp.inf, b.dtype)
-    carry0 = (P @ b, jnp.zeros((N, N), b.dtype), jnp.asarray(0), phase0, jnp.asarray(0), inf)
+    if method.derivative_solve == "exact":
+        w, count, build = jnp.zeros_like(b), jnp.asarray(0), ~zero
+    else:
+        tol = jnp.maximum(method.newton_rtol, _REFINE_RTOL)
+        w, count, build = _refined(apply_JT, Jinv, b, zero, tol)
+    N = b.shape[0]
+
+    def exact(_):
+        def column(k, A):
+            return A.at[:, k].set(apply_JT((jnp.arange(N) == k).astype(b.dtype)))
+
+        A = jax.lax.fori_loop(0, N, column, jnp.zeros((N, N), b.dtype))
+        return jnp.linalg.solve(A, b)
+
+    # a loop of at most one pass, not a lax.cond: under jax.vmap a cond would build every
+    # member's matrix at every step
+    w = newton._at_most_once(build, exact, w)
+    return w, count + jnp.where(build, N, 0)
+
+
+def _refined(apply_JT, Jinv, b, zero, rtol):
+    """(w, refinements, failed) of :func:`_transposed_solve`'s refinement from w = Jinv^T b:
+    `failed` where Jinv is missing (NaN, which no refinement then reads), or the
+    refinement did not converge (a non-finite iterate, or `_REFINE_MAX_STEPS` corrections
+    without the stop); none for b = 0. The loop's scalars travel packed (:mod:`._packed`),
+    and one reduction gives the correction's size and the iterate's (a NaN or infinite
+    iterate makes the correction's size so)."""
+    usable = jnp.all(jnp.isfinite(Jinv))
 
     def body(c):
-        w, A, k, phase, count, prev = c
-        build = phase == _BUILD
-        Av = apply_JT(jnp.where(build, (jnp.arange(N) == k).astype(b.dtype), w))
-        # refinement
-        w_ref = w + P @ (b - Av)
-        finite = jnp.all(jnp.isfinite(w_ref))
-        # done when the correction, or the error it leaves at the contraction rate of the
-        # last two corrections, is below the tolerance
-        corr = jnp.max(jnp.abs(w_ref - w))
-        tol = _REFINE_RTOL * jnp.max(jnp.abs(w_ref))
-        rate = corr / prev
+        w_ref = c["w"] + (b - apply_JT(c["w"])) @ Jinv
+        corr, size = jnp.max(jnp.abs(jnp.stack([w_ref - c["w"], w_ref])), axis=1)
+        finite = jnp.isfinite(corr)
+        tol = rtol * size
+        rate = corr / c["prev"]
         left = corr * rate / jnp.where(rate < 0.5, 1.0 - rate, 1.0)
-        small = (corr <= tol) | (jnp.isfinite(prev) & (rate < 0.5) & (left <= tol))
-        give_up = ~finite | (k + 1 >= _REFINE_MAX_STEPS)
-        # a column of J^T; after the last one, the solve (a loop of at most one pass, not
-        # a lax.cond: under jax.vmap a cond evaluates both branches for every member)
-        A = jnp.where(build, A.at[:, k].set(Av), A)
-        built = build & (k + 1 == N)
-        solve = lambda s: (jnp.linalg.solve(A, b), jnp.asarray(False))
-        w_exact = jax.lax.while_loop(lambda s: s[1], solve, (w, built))[0]
-        refine = phase == _REFINE
-        w = jnp.where(refine, w_ref, jnp.where(built, w_exact, w))
-        phase = jnp.select(
-            [refine & small & finite, refine & give_up, built], [_DONE, _BUILD, _DONE], phase
-        )
-        k = jnp.where((phase == _BUILD) & ~build, 0, k + 1)
-        return w, A, k, phase, count + 1, jnp.where(refine, corr, inf)
+        small = (corr <= tol) | (jnp.isfinite(c["prev"]) & (rate < 0.5) & (left <= tol))
+        done = small & finite
+        failed = ~done & (~finite | (c["k"] + 1 >= _REFINE_MAX_STEPS))
+        return dict(w=w_ref, k=c["k"] + 1, prev=corr, go=~done & ~failed, failed=failed)
 
-    w, _, _, _, count, _ = jax.lax.while_loop(lambda c: c[3] != _DONE, body, carry0)
-    return w, count
+    carry0 = dict(
+        w=b @ Jinv,
+        k=jnp.asarray(0),
+        prev=jnp.asarray(jnp.inf, b.dtype),
+        go=usable & ~zero,
+        failed=~usable & ~zero,
+    )
+    out = _packed.while_loop(lambda c: c["go"], body, carry0)
+    return jnp.where(zero, 0.0, out["w"]), out["k"], out["failed"]
 
 
 @eqx.filter_jit

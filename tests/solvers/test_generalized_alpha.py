@@ -265,14 +265,15 @@ def test_the_rate_from_the_step_before_saves_evaluations_within_tolerance():
 
 def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one():
     """The reverse-mode solve J^T w = b from Newton's stale iteration matrix: refined to
-    1e-10 relative (the stopping tolerance; measured 3e-12) when the matrix contracts, in
-    fewer vjps than the exact matrix's N. With P = 0.95 J^-T the error contracts by exactly
-    0.05 a refinement, from 0.05 |w|: after k corrections it is 0.05^(k+1) |w|, and the
-    stop by the rate of the last two corrections takes 7 (error 3.9e-11 |w|), where the
-    correction alone falls below 1e-10 |w| only after 8. J^T built from N vjps and solved when the matrix
-    does not contract (the wrong sign: it diverges, and after the 12 refinements the
-    columns are built) or is missing (NaN, before Newton built one), or with
-    derivative_solve "exact"; w = 0 and no vjp for b = 0."""
+    newton_rtol relative (the stopping tolerance, at least 1e-10) when the matrix
+    contracts, in fewer vjps than the exact matrix's N. With Jinv = 0.95 J^-1 the error
+    contracts by exactly 0.05 a refinement, from 0.05 |w|: after k corrections it is
+    0.05^(k+1) |w|. At newton_rtol 1e-10 the stop by the rate of the last two corrections
+    takes 7 (error 3.9e-11 |w|), where the correction alone falls below 1e-10 |w| only
+    after 8; at the default 1e-8, 6 (error 7.8e-10 |w|, where 5 would leave 1.6e-8). J^T built from N vjps and solved when the matrix does not contract (the
+    wrong sign: it diverges, and after the 12 refinements the columns are built) or is
+    missing (NaN, before Newton built one), or with derivative_solve "exact"; w = 0 and no
+    vjp for b = 0."""
     from jflex.solvers import generalized_alpha as ga
 
     rng = np.random.default_rng(3)
@@ -282,18 +283,20 @@ def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one
     exact = np.linalg.solve(np.asarray(J).T, np.asarray(b))
     JT = lambda v: J.T @ v  # noqa: E731
     stale = jnp.linalg.inv(J + 0.02 * jnp.asarray(rng.normal(size=(N, N))))
-    cases = {
-        "stale": (stale, GA(), None),
-        "contraction 0.05": (0.95 * jnp.linalg.inv(J), GA(), 7),
-        "wrong sign": (-stale, GA(), ga._REFINE_MAX_STEPS + N),
-        "missing": (stale * jnp.nan, GA(), N),
-        "exact": (stale, GA(derivative_solve="exact"), N),
+    tight = GA(newton_rtol=1e-10)
+    cases = {  # (Jinv, method, vjps, tolerance on w)
+        "stale": (stale, tight, None, 1e-10),
+        "contraction 0.05": (0.95 * jnp.linalg.inv(J), tight, 7, 1e-10),
+        "contraction 0.05, default tolerance": (0.95 * jnp.linalg.inv(J), GA(), 6, 1e-8),
+        "wrong sign": (-stale, tight, ga._REFINE_MAX_STEPS + N, 1e-10),
+        "missing": (stale * jnp.nan, tight, N, 1e-10),
+        "exact": (stale, GA(derivative_solve="exact"), N, 1e-10),
     }
-    for name, (Jinv, method, applications) in cases.items():
-        solve = jax.jit(lambda Ji, bb, m=method: ga._transposed_solve(JT, Ji.T, bb, m))
+    for name, (Jinv, method, applications, rtol) in cases.items():
+        solve = jax.jit(lambda Ji, bb, m=method: ga._transposed_solve(JT, Ji, bb, m))
         w, count = solve(Jinv, b)
         err = np.max(np.abs(w - exact)) / np.max(np.abs(exact))
-        assert err < 1e-10, (name, err)
+        assert err < rtol, (name, err)
         if applications is None:
             assert 2 <= int(count) < N, (name, int(count))
         else:
@@ -308,7 +311,8 @@ def test_refined_derivative_solves_agree_with_the_exact_jacobian():
     transposed solves refined from Newton's matrix (the default) and with the exact
     transposed Jacobian (built from N vjps), against jax.jacfwd (plain loop, exact Jacobian); and vmapped over two
     parameter sets (batched refinement) against the unbatched gradients. All agree to 1e-9
-    relative (the refinement stops at 1e-10 a step; measured at most 2.2e-15)."""
+    relative (the refinement stops at newton_rtol, 1e-8, a step: measured 1.8e-12 refined,
+    1.5e-15 exact, 1.3e-14 batched)."""
     model = jflex.examples.spin_up_beam(n_elements=2)
     sec = lambda m: m.bodies[1].beam.sections[0]
 
