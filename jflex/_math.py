@@ -39,14 +39,19 @@ def skew(v: Float[Array, "3"]) -> Float[Array, "3 3"]:
     """Skew-symmetric matrix with ``skew(a) @ b == cross(a, b)``: ``EPS[i, j, k] v_j``, a
     product with the constant Levi-Civita symbol and a sum (one fused kernel, whose
     transpose in reverse mode is one too; built from the components, it was a pad per
-    entry there). Exact: every entry is one component, its sign flipped or zero."""
-    return jnp.sum(_EPS * v[None, :, None], axis=1)
+    entry there), in v's dtype. Exact for finite v: every entry is one component, its sign
+    flipped or zero; a NaN or infinite component spreads to the entries that should be
+    zero (as 0 times it)."""
+    eps = jnp.asarray(_EPS, dtype=v.dtype)
+    return jnp.sum(eps * v[None, :, None], axis=1)
 
 
 def vee(m: Float[Array, "3 3"]) -> Float[Array, "3"]:
     """Inverse of :func:`skew` (takes the skew part of ``m``): ``1/2 EPS[i, j, k] m_kj``,
-    as :func:`skew` a product with the symbol and a sum."""
-    return 0.5 * jnp.sum(_EPS * m.T[None, :, :], axis=(1, 2))
+    as :func:`skew` a product with the symbol and a sum, in m's dtype (a NaN or infinite
+    entry anywhere in m spreads to every component)."""
+    eps = jnp.asarray(_EPS, dtype=m.dtype)
+    return 0.5 * jnp.sum(eps * m.T[None, :, :], axis=(1, 2))
 
 
 def _elementary_rotations():

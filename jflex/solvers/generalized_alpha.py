@@ -85,6 +85,8 @@ class GeneralizedAlpha(AbstractIntegrator):
     - `newton_rtol`, `newton_atol`, `newton_max_steps`: Newton stops when its correction
       of (q_ddot, lambda) is below `newton_atol + newton_rtol |x|` (the residual itself has
       an h-dependent round-off floor through the 1/(beta h^2) scaling, so it is not tested).
+      Reverse mode refines its transposed solves to `newton_rtol` too, kept within 1e-10
+      and 1e-8 (`_transposed_solve`).
     - `newton_max_age`: Newton's iteration matrix is rebuilt after at most this many steps
       (as CVODE rebuilds its Jacobian after 50), besides whenever it contracts slowly.
       Reverse mode refines that matrix at every step, and a fresher one needs fewer
@@ -109,8 +111,8 @@ class GeneralizedAlpha(AbstractIntegrator):
       two steps (True) or from the last step's.
     - `derivative_solve`: how reverse mode solves with the transposed Jacobian at each
       step's root: "refined" (default: Newton's iteration matrix refined by a few residual
-      vjps to `newton_rtol`, at least 1e-10) or "exact" (the exact transposed Jacobian, built from N residual
-      vjps a step).
+      vjps to `newton_rtol`, kept within 1e-10 and 1e-8) or "exact" (the exact transposed
+      Jacobian, built from N residual vjps a step).
       Forward mode always uses the exact one.
     - `checkpoints`: reverse mode: how many step states the checkpointed loop keeps (more
       recompute fewer steps and take more memory). None: enough for every step within
@@ -381,10 +383,12 @@ def _newton(x0, J0inv, p, method, active=True, coloring=None, batched=False, sta
 # mode (the checkpointed loop) as a custom VJP, p_bar = -(dF/dp)^T J^-T x_bar. The
 # transposed solve refines Newton's iteration matrix Jinv (a few matrix-vector products
 # and residual vjps a step) instead of building the exact Jacobian (N vjps a step), to
-# Newton's own relative tolerance: the exact Jacobian's gradient to 5e-11 relative on the
-# spin-up (3e-12 at 1e-10) for less work. The backward step compiles the residual's
-# transpose three times (the refinement's loop, the exact fallback's, which runs only
-# where it is needed, and the parameters' cotangents) and no jvp of it; the residual is traced once, under eqx.filter_jit, and every
+# Newton's relative tolerance within 1e-10 and 1e-8: the exact Jacobian's gradient to
+# 5e-11 relative on the spin-up at the default 1e-8 (3e-12 at 1e-10) for less work. The
+# backward step compiles the residual's transpose three times (the refinement's loop, the
+# exact fallback's, which runs only where some member of a batch needs it, and the
+# parameters' cotangents; twice with derivative_solve "exact", which has no refinement)
+# and no jvp of it; the residual is traced once, under eqx.filter_jit, and every
 # transformation reuses that trace (figures: benchmarks/bench_first_gradient.py).
 # Because the root enters as a value, the backward pass never repeats Newton (see
 # `integrate`: each step's root is solved one loop iteration ahead).
@@ -443,10 +447,11 @@ def _implicit(x, Jinv, p, method, mode):
 
 
 # the solves of the derivatives: refined until the correction, or the error it leaves at
-# the contraction rate of the last two corrections, is below newton_rtol |w| (max norms;
-# at least _REFINE_RTOL |w|); the exact matrix after _REFINE_MAX_STEPS corrections without
-# that
+# the contraction rate of the last two corrections, is below rtol |w| (max norms), rtol
+# newton_rtol kept within _REFINE_RTOL and _REFINE_RTOL_MAX (and at least 8 epsilon of
+# the dtype); the exact matrix after _REFINE_MAX_STEPS corrections without that
 _REFINE_RTOL = 1e-10
+_REFINE_RTOL_MAX = 1e-8
 _REFINE_MAX_STEPS = 12
 
 
@@ -456,28 +461,35 @@ def _transposed_solve(apply_JT, Jinv, b, method: GeneralizedAlpha):
     stale); `applications` counts the vjps.
 
     Iterative refinement, w <- w + P (b - J^T w) with P = Jinv^T (applied as a product
-    of a vector with Jinv: no transposed copy of the N x N matrix), contracts at Newton's own rate (I - P J^T
-    has the spectrum of Newton's iteration matrix I - Jinv J, transposed), which Newton
+    of a vector with Jinv: no transposed copy of the N x N matrix), contracts at Newton's
+    own rate (I - P J^T has the spectrum of Newton's iteration matrix I - Jinv J,
+    transposed), which Newton
     keeps below 0.25 by refreshing the matrix where two corrections measure more (at least
     every `newton_rate_steps` + 1 steps) and after `newton_max_age` steps: a few vjps
     instead of the N x N matrix. The refinement stops once its correction is below
-    ``newton_rtol |w|`` (at least `_REFINE_RTOL` |w|), or once the error left after it,
-    estimated from the contraction rate r of the last two corrections as correction r /
-    (1 - r) (for r < 0.5), is: the rate saves the corrections that only confirm a linear
-    contraction. Newton's tolerance because the root itself is known to it: the Jacobian
-    at the root found differs from that at the exact root by about as much, relative, so a
-    finer solve would not make the derivative more accurate (at the default 1e-8 it takes
-    2.2 vjps a step on the spin-up, at 1e-10 2.6). If neither happens within
-    `_REFINE_MAX_STEPS`, or Jinv is missing (NaN), or `method.derivative_solve` is "exact",
-    J^T is built column by column (J^T e_k, N vjps) and solved, in a loop of its own that
-    runs only where it is needed: the refinement's loop carries w and its scalars, not the
-    N x N matrix. b = 0 gives w = 0 without a vjp (a masked step, whose point may be
-    anything)."""
+    rtol |w|, or once the error left after it, estimated from the contraction rate r of
+    the last two corrections as correction r / (1 - r) (for r < 0.5), is: the rate saves
+    the corrections that only confirm a linear contraction. rtol is `newton_rtol` kept
+    within `_REFINE_RTOL` (1e-10) and `_REFINE_RTOL_MAX` (1e-8), and at least 8 epsilon of
+    the dtype (float32 could not reach 1e-8). Newton's tolerance at the default 1e-8: the
+    root is known to about that, so the Jacobian at the root found differs from that at
+    the exact root by about as much (measured: the gradient of the spin-up test against
+    the exact Jacobian's 5e-11 relative at 1e-8, 3e-12 at 1e-10; 2.2 vjps a step against
+    2.6). Capped at 1e-8: a looser Newton's root is still far more accurate than its
+    tolerance (its error reaches the Jacobian only at second order), so at newton_rtol
+    1e-4 a solve to 1e-4 would be the larger error (2.5e-8 against 1.3e-10, measured). If
+    neither happens within `_REFINE_MAX_STEPS`, or Jinv is missing (NaN), or
+    `method.derivative_solve` is "exact", J^T is built column by column (J^T e_k, N vjps)
+    and solved, in a loop of its own that runs only where it is needed (under jax.vmap,
+    for every member once one needs it): the refinement's loop carries w and its scalars,
+    not the N x N matrix. b = 0 gives w = 0 without a vjp (a masked step, whose point may
+    be anything)."""
     zero = ~jnp.any(b != 0)
     if method.derivative_solve == "exact":
         w, count, build = jnp.zeros_like(b), jnp.asarray(0), ~zero
     else:
-        tol = jnp.maximum(method.newton_rtol, _REFINE_RTOL)
+        tol = jnp.clip(method.newton_rtol, _REFINE_RTOL, _REFINE_RTOL_MAX)
+        tol = jnp.maximum(tol, 8.0 * jnp.finfo(b.dtype).eps).astype(b.dtype)
         w, count, build = _refined(apply_JT, Jinv, b, zero, tol)
     N = b.shape[0]
 
@@ -496,7 +508,7 @@ def _transposed_solve(apply_JT, Jinv, b, method: GeneralizedAlpha):
 
 def _refined(apply_JT, Jinv, b, zero, rtol):
     """(w, refinements, failed) of :func:`_transposed_solve`'s refinement from w = Jinv^T b:
-    `failed` where Jinv is missing (NaN, which no refinement then reads), or the
+    `failed` where Jinv is missing (NaN: the start w = Jinv^T b is then replaced), or the
     refinement did not converge (a non-finite iterate, or `_REFINE_MAX_STEPS` corrections
     without the stop); none for b = 0. The loop's scalars travel packed (:mod:`._packed`),
     and one reduction gives the correction's size and the iterate's (a NaN or infinite

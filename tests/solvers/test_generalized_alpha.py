@@ -265,15 +265,16 @@ def test_the_rate_from_the_step_before_saves_evaluations_within_tolerance():
 
 def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one():
     """The reverse-mode solve J^T w = b from Newton's stale iteration matrix: refined to
-    newton_rtol relative (the stopping tolerance, at least 1e-10) when the matrix
-    contracts, in fewer vjps than the exact matrix's N. With Jinv = 0.95 J^-1 the error
+    newton_rtol relative (the stopping tolerance, kept within 1e-10 and 1e-8) when the
+    matrix contracts, in fewer vjps than the exact matrix's N. With Jinv = 0.95 J^-1 the error
     contracts by exactly 0.05 a refinement, from 0.05 |w|: after k corrections it is
     0.05^(k+1) |w|. At newton_rtol 1e-10 the stop by the rate of the last two corrections
     takes 7 (error 3.9e-11 |w|), where the correction alone falls below 1e-10 |w| only
-    after 8; at the default 1e-8, 6 (error 7.8e-10 |w|, where 5 would leave 1.6e-8). J^T built from N vjps and solved when the matrix does not contract (the
-    wrong sign: it diverges, and after the 12 refinements the columns are built) or is
-    missing (NaN, before Newton built one), or with derivative_solve "exact"; w = 0 and no
-    vjp for b = 0."""
+    after 8; at the default 1e-8, 6 (error 7.8e-10 |w|, where 5 would leave 1.6e-8). J^T
+    built from N vjps and solved when the matrix does not contract (the wrong sign: it
+    diverges, and after the 12 refinements the columns are built) or is missing (NaN,
+    before Newton built one), or with derivative_solve "exact"; w = 0 and no
+    vjp for b = 0; batched, each member as alone; in float32, refined to 8 epsilon."""
     from jflex.solvers import generalized_alpha as ga
 
     rng = np.random.default_rng(3)
@@ -303,6 +304,24 @@ def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one
             assert int(count) == applications, (name, int(count))
         w0, count0 = solve(Jinv, jnp.zeros(N))
         assert int(count0) == 0 and not np.any(w0), name
+    # batched: a member that refines, one whose matrix is missing (the exact loop then runs
+    # for the whole batch) and one with b = 0, each as its unbatched solve
+    members = (stale, stale * jnp.nan, stale)
+    rhs = jnp.stack([b, b, jnp.zeros(N)])
+    batched = jax.jit(jax.vmap(lambda Ji, bb: ga._transposed_solve(JT, Ji, bb, tight)))
+    wb, cb = batched(jnp.stack(members), rhs)
+    for k in range(3):
+        w1, c1 = ga._transposed_solve(JT, members[k], rhs[k], tight)
+        np.testing.assert_allclose(wb[k], w1, rtol=1e-12, atol=1e-15)
+        assert int(cb[k]) == int(c1), k
+    # float32: refined to 8 epsilon (the tolerances above are below its round-off), not
+    # run to the fallback
+    J32 = J.astype(jnp.float32)
+    w32, c32 = ga._transposed_solve(
+        lambda v: J32.T @ v, stale.astype(jnp.float32), b.astype(jnp.float32), GA()
+    )
+    assert w32.dtype == jnp.float32 and int(c32) < ga._REFINE_MAX_STEPS, int(c32)
+    assert np.max(np.abs(w32 - exact)) / np.max(np.abs(exact)) < 1e-5
 
 
 def test_refined_derivative_solves_agree_with_the_exact_jacobian():
