@@ -471,13 +471,12 @@ def _transposed_solve(apply_JT, Jinv, b, method: GeneralizedAlpha):
     the last two corrections as correction r / (1 - r) (for r < 0.5), is: the rate saves
     the corrections that only confirm a linear contraction. rtol is `newton_rtol` kept
     within `_REFINE_RTOL` (1e-10) and `_REFINE_RTOL_MAX` (1e-8), and at least 8 epsilon of
-    the dtype (float32 could not reach 1e-8). Newton's tolerance at the default 1e-8: the
-    root is known to about that, so the Jacobian at the root found differs from that at
-    the exact root by about as much (measured: the gradient of the spin-up test against
-    the exact Jacobian's 5e-11 relative at 1e-8, 3e-12 at 1e-10; 2.2 vjps a step against
-    2.6). Capped at 1e-8: a looser Newton's root is still far more accurate than its
-    tolerance (its error reaches the Jacobian only at second order), so at newton_rtol
-    1e-4 a solve to 1e-4 would be the larger error (2.5e-8 against 1.3e-10, measured). If
+    the dtype (float32 could not reach 1e-8). It sets the gradient's accuracy, measured on
+    the 3-element spin-up against the exact Jacobian's: 5e-11 relative at the default
+    1e-8 in 2.2 vjps a step, 3e-12 at 1e-10 in 2.6. Capped at 1e-8: Newton's root is far
+    more accurate than its tolerance, so at newton_rtol 1e-4 an uncapped solve to 1e-4
+    would be the larger error (the gradient within 2.5e-8, against 1.3e-10 with the exact
+    Jacobian at the same roots, measured on the 2-element test). If
     neither happens within `_REFINE_MAX_STEPS`, or Jinv is missing (NaN), or
     `method.derivative_solve` is "exact", J^T is built column by column (J^T e_k, N vjps)
     and solved, in a loop of its own that runs only where it is needed (under jax.vmap,
