@@ -463,26 +463,28 @@ def _transposed_solve(apply_JT, Jinv, b, method: GeneralizedAlpha):
     Iterative refinement, w <- w + P (b - J^T w) with P = Jinv^T (applied as a product
     of a vector with Jinv: no transposed copy of the N x N matrix), contracts at Newton's
     own rate (I - P J^T has the spectrum of Newton's iteration matrix I - Jinv J,
-    transposed), which Newton
-    keeps below 0.25 by refreshing the matrix where two corrections measure more (at least
-    every `newton_rate_steps` + 1 steps) and after `newton_max_age` steps: a few vjps
-    instead of the N x N matrix. The refinement stops once its correction is below
-    rtol |w|, or once the error left after it, estimated from the contraction rate r of
-    the last two corrections as correction r / (1 - r) (for r < 0.5), is: the rate saves
-    the corrections that only confirm a linear contraction. rtol is `newton_rtol` kept
-    within `_REFINE_RTOL` (1e-10) and `_REFINE_RTOL_MAX` (1e-8), and at least 8 epsilon of
-    the dtype (float32 could not reach 1e-8). It sets the gradient's accuracy, measured on
-    the 3-element spin-up against the exact Jacobian's: 5e-11 relative at the default
-    1e-8 in 2.2 vjps a step, 3e-12 at 1e-10 in 2.6. Capped at 1e-8: Newton's root is far
-    more accurate than its tolerance, so at newton_rtol 1e-4 an uncapped solve to 1e-4
-    would be the larger error (the gradient within 2.5e-8, against 1.3e-10 with the exact
-    Jacobian at the same roots, measured on the 2-element test). If
-    neither happens within `_REFINE_MAX_STEPS`, or Jinv is missing (NaN), or
-    `method.derivative_solve` is "exact", J^T is built column by column (J^T e_k, N vjps)
-    and solved, in a loop of its own that runs only where it is needed (under jax.vmap,
-    for every member once one needs it): the refinement's loop carries w and its scalars,
-    not the N x N matrix. b = 0 gives w = 0 without a vjp (a masked step, whose point may
-    be anything)."""
+    transposed), which Newton keeps below 0.25 by refreshing the matrix where two
+    corrections measure more (at least every `newton_rate_steps` + 1 steps) and after
+    `newton_max_age` steps: a few vjps instead of the N x N matrix. The refinement stops
+    once its correction is below rtol |w|, or once the error left after it, estimated from
+    the contraction rate r of the last two corrections as correction r / (1 - r) (for
+    r < 0.5), is: the rate saves the corrections that only confirm a linear contraction.
+
+    rtol is `newton_rtol` kept within `_REFINE_RTOL` (1e-10) and `_REFINE_RTOL_MAX`
+    (1e-8), and at least 8 epsilon of the dtype (float32 could not reach 1e-8). It sets
+    the gradient's accuracy, measured on the 3-element spin-up against the exact
+    Jacobian's: 5e-11 relative at the default 1e-8 in 2.2 vjps a step, 3e-12 at 1e-10 in
+    2.6. Capped at 1e-8: Newton's root is far more accurate than its tolerance, so at
+    newton_rtol 1e-4 an uncapped solve to 1e-4 would be the larger error (the gradient
+    within 2.5e-8, against 1.3e-10 with the exact Jacobian at the same roots, measured on
+    the 2-element test).
+
+    If the refinement does not stop within `_REFINE_MAX_STEPS`, or Jinv is missing (NaN),
+    or `method.derivative_solve` is "exact", J^T is built column by column (J^T e_k, N
+    vjps) and solved, in a loop of its own that runs only where it is needed (under
+    jax.vmap, for every member once one needs it): the refinement's loop carries w and
+    its scalars, not the N x N matrix. b = 0 gives w = 0 without a vjp (a masked step,
+    whose point may be anything)."""
     zero = ~jnp.any(b != 0)
     if method.derivative_solve == "exact":
         w, count, build = jnp.zeros_like(b), jnp.asarray(0), ~zero
