@@ -85,8 +85,8 @@ class GeneralizedAlpha(AbstractIntegrator):
     - `newton_rtol`, `newton_atol`, `newton_max_steps`: Newton stops when its correction
       of (q_ddot, lambda) is below `newton_atol + newton_rtol |x|` (the residual itself has
       an h-dependent round-off floor through the 1/(beta h^2) scaling, so it is not tested).
-      Reverse mode refines its transposed solves to `newton_rtol` too, kept within 1e-10
-      and 1e-8 (`_transposed_solve`).
+      Reverse mode refines its transposed solves to 100 `newton_rtol`, kept within 1e-8
+      and 1e-6, which gives the gradient to about `newton_rtol` (`_transposed_solve`).
     - `newton_max_age`: Newton's iteration matrix is rebuilt after at most this many steps
       (as CVODE rebuilds its Jacobian after 50), besides whenever it contracts slowly.
       Reverse mode refines that matrix at every step, and a fresher one needs fewer
@@ -111,8 +111,8 @@ class GeneralizedAlpha(AbstractIntegrator):
       two steps (True) or from the last step's.
     - `derivative_solve`: how reverse mode solves with the transposed Jacobian at each
       step's root: "refined" (default: Newton's iteration matrix refined by a few residual
-      vjps to `newton_rtol`, kept within 1e-10 and 1e-8) or "exact" (the exact transposed
-      Jacobian, built from N residual vjps a step).
+      vjps to 100 `newton_rtol`, kept within 1e-8 and 1e-6) or "exact" (the exact
+      transposed Jacobian, built from N residual vjps a step).
       Forward mode always uses the exact one.
     - `checkpoints`: reverse mode: how many step states the checkpointed loop keeps (more
       recompute fewer steps and take more memory). None: enough for every step within
@@ -382,13 +382,16 @@ def _newton(x0, J0inv, p, method, active=True, coloring=None, batched=False, sta
 # found and carries that derivative: forward mode (the plain loop) as a custom JVP, reverse
 # mode (the checkpointed loop) as a custom VJP, p_bar = -(dF/dp)^T J^-T x_bar. The
 # transposed solve refines Newton's iteration matrix Jinv (a few matrix-vector products
-# and residual vjps a step) instead of building the exact Jacobian (N vjps a step), to
-# Newton's relative tolerance within 1e-10 and 1e-8: the exact Jacobian's gradient to
-# 5e-11 relative on the spin-up at the default 1e-8 (3e-12 at 1e-10) for less work. The
-# backward step compiles the residual's transpose three times (the refinement's loop, the
-# exact fallback's, which runs only where some member of a batch needs it, and the
-# parameters' cotangents; twice with derivative_solve "exact", which has no refinement)
-# and no jvp of it; the residual is traced once, under eqx.filter_jit, and every
+# and residual vjps a step) instead of building the exact Jacobian (N vjps a step), until
+# a correction is below 100 newton_rtol (within 1e-8 and 1e-6); its last vjp, the whole
+# one, gives the parameters' cotangents at the iterate that correction verifies: the
+# exact Jacobian's gradient to 7e-9 relative on the spin-up at the default, in 2.4 vjps
+# a step. The backward step compiles the residual's
+# transpose four times (the x part of the first correction, the whole one in the
+# refinement's loop, and in the exact fallback, which runs only where some member of a
+# batch needs it, the columns' x part and the whole one at the solution; twice with
+# derivative_solve "exact", which has no refinement) and no jvp of it; the residual is
+# traced once, under eqx.filter_jit, and every
 # transformation reuses that trace (figures: benchmarks/bench_first_gradient.py).
 # Because the root enters as a value, the backward pass never repeats Newton (see
 # `integrate`: each step's root is solved one loop iteration ahead).
@@ -428,12 +431,13 @@ def _implicit_vjp_fwd(perturbed, p_method, x, Jinv):
 def _implicit_vjp_bwd(res, x_bar, perturbed, p_method, x, Jinv):
     diff, static = eqx.partition(p_method, perturbed)
     # one linearisation of the residual at the root serves the transposed solve (x part)
-    # and the parameters' cotangents (d part)
+    # and the parameters' cotangents (d part), which the solve's last vjp gives; a step
+    # without a cotangent (b = 0: a masked step, whose point may be anything) gives zeros
+    # without a vjp, not 0 * inf
     _, vjp = jax.vjp(lambda x_, d: _residual(x_, *eqx.combine(d, static)), x, diff)
-    w, _ = _transposed_solve(lambda v: vjp(v)[0], Jinv, x_bar, p_method[1])
-    # no cotangent (a masked step, whose point may be anything): none from it, not 0 * inf
-    some = jnp.any(x_bar != 0)
-    return jax.tree.map(lambda g: jnp.where(some, -g, 0.0), vjp(w)[1])
+    zeros = jax.tree.map(jnp.zeros_like, diff)
+    _, d_bar, _ = _transposed_solve(vjp, Jinv, x_bar, p_method[1], zeros)
+    return jax.tree.map(jnp.negative, d_bar)
 
 
 def _implicit(x, Jinv, p, method, mode):
@@ -446,97 +450,124 @@ def _implicit(x, Jinv, p, method, mode):
     return _implicit_vjp((p, method), x, Jinv)
 
 
-# the solves of the derivatives: refined until the correction, or the error it leaves at
-# the contraction rate of the last two corrections, is below rtol |w| (max norms), rtol
-# newton_rtol kept within _REFINE_RTOL and _REFINE_RTOL_MAX (and at least 8 epsilon of
-# the dtype); the exact matrix after _REFINE_MAX_STEPS corrections without that
+# the solves of the derivatives: refined until a correction is below rtol |w| (max
+# norms), rtol = _REFINE_NEWTON_FACTOR newton_rtol kept within _REFINE_RTOL and
+# _REFINE_RTOL_MAX (and at least 8 epsilon of the dtype); the corrections by the x part
+# alone stop where the next one is expected below that, the first one by the prior rate
+# _REFINE_PRIOR_RATE; the exact matrix after _REFINE_MAX_STEPS vjps without the stop
+_REFINE_NEWTON_FACTOR = 100.0
 _REFINE_RTOL = 1e-10
-_REFINE_RTOL_MAX = 1e-8
+_REFINE_RTOL_MAX = 1e-6
+_REFINE_PRIOR_RATE = 3e-3
 _REFINE_MAX_STEPS = 12
 
 
-def _transposed_solve(apply_JT, Jinv, b, method: GeneralizedAlpha):
-    """(w, applications): w with J^T w = b, where ``apply_JT(v) = J^T v`` is a residual
-    vjp at the root and `Jinv` ~ J^-1 is Newton's iteration matrix at the root (possibly
-    stale); `applications` counts the vjps.
+def _transposed_solve(vjp, Jinv, b, method: GeneralizedAlpha, zeros):
+    """(w, rest, applications): w with J^T w = b and the rest of the vjp's cotangents at
+    that w, where ``vjp(v) = (J^T v, rest)`` is the residual's vjp at the root (J^T v its
+    x part, `rest` the parameters' and state's, of the structure of `zeros`) and `Jinv` ~
+    J^-1 is Newton's iteration matrix at the root (possibly stale); `applications` counts
+    the vjps.
 
     Iterative refinement, w <- w + P (b - J^T w) with P = Jinv^T (applied as a product
     of a vector with Jinv: no transposed copy of the N x N matrix), contracts at Newton's
     own rate (I - P J^T has the spectrum of Newton's iteration matrix I - Jinv J,
     transposed), which Newton keeps below 0.25 by refreshing the matrix where two
     corrections measure more (at least every `newton_rate_steps` + 1 steps) and after
-    `newton_max_age` steps: a few vjps instead of the N x N matrix. The refinement stops
-    once its correction is below rtol |w|, or once the error left after it, estimated from
-    the contraction rate r of the last two corrections as correction r / (1 - r) (for
-    r < 0.5), is: the rate saves the corrections that only confirm a linear contraction.
+    `newton_max_age` steps: a few vjps instead of the N x N matrix. It runs in two loops.
+    The first corrects w = P b by the x part of the vjp alone, until the next correction
+    is expected below rtol |w| (the last correction times the rate of the last two, or
+    `_REFINE_PRIOR_RATE` after one). The second applies the whole vjp: its x part
+    corrects w, and where that correction is below rtol |w| the refinement stops at that
+    w, with the `rest` of the same vjp; otherwise it corrects w and goes on. So the
+    parameters' cotangents take no vjp of their own, and w is verified: its error is its
+    correction to first order (below correction / (1 - ||I - P J^T||) where that norm is
+    below 1). The prior rate only sets how the vjps divide between the two loops, never
+    the accuracy (3e-3: where the first correction is below 1/3 of rtol |w| / 1e-3, one
+    whole vjp likely verifies the next w). On the 3-element spin-up 1220 of 2001 steps
+    take two vjps and the rest three (the first correction is 1.4e-4 |w| and the next
+    2.8e-7 |w|, medians).
 
-    rtol is `newton_rtol` kept within `_REFINE_RTOL` (1e-10) and `_REFINE_RTOL_MAX`
-    (1e-8), and at least 8 epsilon of the dtype (float32 could not reach 1e-8). It sets
-    the gradient's accuracy, measured on the 3-element spin-up against the exact
-    Jacobian's: 5e-11 relative at the default 1e-8 in 2.2 vjps a step, 3e-12 at 1e-10 in
-    2.6. Capped at 1e-8: Newton's root is far more accurate than its tolerance, so at
-    newton_rtol 1e-4 an uncapped solve to 1e-4 would be the larger error (the gradient
-    within 2.5e-8, against 1.3e-10 with the exact Jacobian at the same roots, measured on
-    the 2-element test).
+    rtol is 100 `newton_rtol` kept within `_REFINE_RTOL` (1e-10) and `_REFINE_RTOL_MAX`
+    (1e-6), and at least 8 epsilon of the dtype. It sets the gradient's accuracy, measured
+    on the 3-element spin-up against the exact Jacobian's: 7e-9 relative at the default
+    1e-6 (about newton_rtol). Capped at 1e-6, so that a loose newton_rtol does not loosen
+    the transposed solve with it: Newton's root is far more accurate than its tolerance.
 
-    If the refinement does not stop within `_REFINE_MAX_STEPS`, or Jinv is missing (NaN),
-    or `method.derivative_solve` is "exact", J^T is built column by column (J^T e_k, N
-    vjps) and solved, in a loop of its own that runs only where it is needed (under
-    jax.vmap, for every member once one needs it): the refinement's loop carries w and
-    its scalars, not the N x N matrix. b = 0 gives w = 0 without a vjp (a masked step,
-    whose point may be anything)."""
+    If the refinement does not stop within `_REFINE_MAX_STEPS` vjps, or Jinv is missing
+    (NaN), or `method.derivative_solve` is "exact", J^T is built column by column (J^T
+    e_k, N vjps of the x part) and solved, and one whole vjp at that w gives `rest`, in a
+    loop of its own that runs only where it is needed (under jax.vmap, for every member
+    once one needs it): the refinement's loops carry w, `rest` and their scalars, not the
+    N x N matrix. b = 0 gives w = 0 and `zeros` without a vjp (a masked step, whose point
+    may be anything)."""
     zero = ~jnp.any(b != 0)
     if method.derivative_solve == "exact":
-        w, count, build = jnp.zeros_like(b), jnp.asarray(0), ~zero
+        w, rest, count, build = jnp.zeros_like(b), zeros, jnp.asarray(0), ~zero
     else:
-        tol = jnp.clip(method.newton_rtol, _REFINE_RTOL, _REFINE_RTOL_MAX)
+        tol = jnp.clip(_REFINE_NEWTON_FACTOR * method.newton_rtol, _REFINE_RTOL, _REFINE_RTOL_MAX)
         tol = jnp.maximum(tol, 8.0 * jnp.finfo(b.dtype).eps).astype(b.dtype)
-        w, count, build = _refined(apply_JT, Jinv, b, zero, tol)
+        w, rest, count, build = _refined(vjp, Jinv, b, zero, tol, zeros)
     N = b.shape[0]
 
     def exact(_):
         def column(k, A):
-            return A.at[:, k].set(apply_JT((jnp.arange(N) == k).astype(b.dtype)))
+            return A.at[:, k].set(vjp((jnp.arange(N) == k).astype(b.dtype))[0])
 
         A = jax.lax.fori_loop(0, N, column, jnp.zeros((N, N), b.dtype))
-        return jnp.linalg.solve(A, b)
+        w = jnp.linalg.solve(A, b)
+        return w, vjp(w)[1]
 
     # a loop of at most one pass, not a lax.cond: under jax.vmap a cond would build every
     # member's matrix at every step
-    w = newton._at_most_once(build, exact, w)
-    return w, count + jnp.where(build, N, 0)
+    w, rest = newton._at_most_once(build, exact, (w, rest))
+    return w, rest, count + jnp.where(build, N + 1, 0)
 
 
-def _refined(apply_JT, Jinv, b, zero, rtol):
-    """(w, refinements, failed) of :func:`_transposed_solve`'s refinement from w = Jinv^T b:
+def _refined(vjp, Jinv, b, zero, rtol, zeros):
+    """(w, rest, vjps, failed) of :func:`_transposed_solve`'s refinement from w = Jinv^T b:
     `failed` where Jinv is missing (NaN: the start w = Jinv^T b is then replaced), or the
-    refinement did not converge (a non-finite iterate, or `_REFINE_MAX_STEPS` corrections
-    without the stop); none for b = 0. The loop's scalars travel packed (:mod:`._packed`),
-    and one reduction gives the correction's size and the iterate's (a NaN or infinite
-    iterate makes the correction's size so)."""
+    refinement did not converge (a non-finite iterate, or `_REFINE_MAX_STEPS` vjps without
+    the stop); none, and no vjp, for b = 0. The loops' scalars travel packed
+    (:mod:`._packed`), and one reduction gives the correction's size and the iterate's (a
+    NaN or infinite iterate makes the correction's size so)."""
     usable = jnp.all(jnp.isfinite(Jinv))
 
-    def body(c):
-        w_ref = c["w"] + (b - apply_JT(c["w"])) @ Jinv
-        corr, size = jnp.max(jnp.abs(jnp.stack([w_ref - c["w"], w_ref])), axis=1)
-        finite = jnp.isfinite(corr)
-        tol = rtol * size
-        rate = corr / c["prev"]
-        left = corr * rate / jnp.where(rate < 0.5, 1.0 - rate, 1.0)
-        small = (corr <= tol) | (jnp.isfinite(c["prev"]) & (rate < 0.5) & (left <= tol))
-        done = small & finite
-        failed = ~done & (~finite | (c["k"] + 1 >= _REFINE_MAX_STEPS))
-        return dict(w=w_ref, k=c["k"] + 1, prev=corr, go=~done & ~failed, failed=failed)
+    def sizes(corr, w):
+        size_corr, size = jnp.max(jnp.abs(jnp.stack([corr, w])), axis=1)
+        return size_corr, size, jnp.isfinite(size_corr)
 
-    carry0 = dict(
+    def x_part(c):  # a correction by the x part alone, and the next one's expected size
+        w = c["w"] + (b - vjp(c["w"])[0]) @ Jinv
+        corr, size, finite = sizes(w - c["w"], w)
+        rate = jnp.where(jnp.isfinite(c["prev"]), corr / c["prev"], _REFINE_PRIOR_RATE)
+        expected = corr * rate / jnp.where(rate < 0.5, 1.0 - rate, 1.0)
+        enough = (corr <= rtol * size) | ((rate < 0.5) & (expected <= rtol * size))
+        stop = enough & finite
+        failed = ~stop & (~finite | (c["k"] + 1 >= _REFINE_MAX_STEPS))
+        return dict(c, w=w, k=c["k"] + 1, prev=corr, go=~stop & ~failed, failed=failed)
+
+    def whole(c):  # the whole vjp: its x part verifies w, or corrects it
+        JT_w, rest = vjp(c["w"])
+        corr = (b - JT_w) @ Jinv
+        size_corr, size, finite = sizes(corr, c["w"])
+        done = (size_corr <= rtol * size) & finite
+        failed = ~done & (~finite | (c["k"] + 1 >= _REFINE_MAX_STEPS))
+        w = jnp.where(done, c["w"], c["w"] + corr)  # the verified iterate, whose rest it is
+        return dict(c, w=w, rest=rest, k=c["k"] + 1, go=~done & ~failed, failed=failed)
+
+    go = usable & ~zero
+    carry = dict(
         w=b @ Jinv,
         k=jnp.asarray(0),
         prev=jnp.asarray(jnp.inf, b.dtype),
-        go=usable & ~zero,
+        go=go,
         failed=~usable & ~zero,
     )
-    out = _packed.while_loop(lambda c: c["go"], body, carry0)
-    return jnp.where(zero, 0.0, out["w"]), out["k"], out["failed"]
+    carry = _packed.while_loop(lambda c: c["go"], x_part, carry)
+    carry = dict(carry, rest=zeros, go=go & ~carry["failed"])
+    out = _packed.while_loop(lambda c: c["go"], whole, carry)
+    return jnp.where(zero, 0.0, out["w"]), out["rest"], out["k"], out["failed"]
 
 
 @eqx.filter_jit

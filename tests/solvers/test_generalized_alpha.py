@@ -155,7 +155,9 @@ def test_gradient_through_generalized_alpha_matches_finite_differences(model, y0
 
 def test_adaptive_step_gradients_are_those_of_the_steps_taken():
     """With adaptive steps, jax.grad (checkpointed loop) of a spin-up's tip equals
-    jax.jacfwd (plain loop) to round-off, and is finite: the step control is not
+    jax.jacfwd (plain loop) to the accuracy of its transposed solves (1e-9 allowed,
+    measured 8e-13: the adaptive steps keep Newton's matrix fresh), and is finite: the
+    step control is not
     differentiated (its error norm's sqrt at zero, in the h = 0 solve, made the reverse
     gradient NaN). Central differences also move the adaptive grid with the parameter,
     which the derivative leaves out: they agree to 1e-3 (measured 8e-5)."""
@@ -172,7 +174,7 @@ def test_adaptive_step_gradients_are_those_of_the_steps_taken():
     w = jnp.asarray(0.5)
     g = jax.grad(loss(rev))(w)
     assert np.isfinite(float(g))
-    np.testing.assert_allclose(g, jax.jacfwd(loss(fwd))(w), rtol=1e-12)
+    np.testing.assert_allclose(g, jax.jacfwd(loss(fwd))(w), rtol=1e-9)
     eps = 1e-4
     fd = (loss(rev)(w + eps) - loss(rev)(w - eps)) / (2 * eps)
     assert abs(float(g / fd) - 1.0) < 1e-3, (g, fd)
@@ -264,17 +266,19 @@ def test_the_rate_from_the_step_before_saves_evaluations_within_tolerance():
 
 
 def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one():
-    """The reverse-mode solve J^T w = b from Newton's stale iteration matrix: refined to
-    newton_rtol relative (the stopping tolerance, kept within 1e-10 and 1e-8) when the
-    matrix contracts, in fewer vjps than the exact matrix's N. With Jinv = 0.95 J^-1 the error
-    contracts by exactly 0.05 a refinement, from 0.05 |w|: after k corrections it is
-    0.05^(k+1) |w|. At newton_rtol 1e-10 the stop by the rate of the last two corrections
-    takes 7 (error 3.9e-11 |w|), where the correction alone falls below 1e-10 |w| only
-    after 8; at the default 1e-8, 6 (error 7.8e-10 |w|, where 5 would leave 1.6e-8). J^T
-    built from N vjps and solved when the matrix does not contract (the wrong sign: it
-    diverges, and after the 12 refinements the columns are built) or is missing (NaN,
-    before Newton built one), or with derivative_solve "exact"; w = 0 and no
-    vjp for b = 0; batched, each member as alone; in float32, refined to 8 epsilon."""
+    """The reverse-mode solve J^T w = b from Newton's stale iteration matrix, with the rest
+    of the vjp (here 2 w) at the w it returns: refined until a correction is below rtol |w|
+    (100 newton_rtol kept within 1e-10 and 1e-6) when the matrix contracts, in fewer vjps
+    than the exact matrix's N. With Jinv = 0.95 J^-1 the error contracts by exactly 0.05 a
+    refinement, from 0.05 |w|: after k corrections it is 0.05^(k+1) |w|, and the next
+    correction 0.95 times that. The corrections by the x part stop where the next one is
+    expected below rtol |w|, and a whole vjp verifies that w: at rtol 1e-8 (newton_rtol
+    1e-10) after 6 corrections (error 7.8e-10 |w|, its correction 7.4e-10 |w|), 7 vjps;
+    at 1e-10, 8; at the default 1e-6, 5 (error 3.1e-7 |w|). J^T built from N vjps and
+    solved, and one whole vjp at its w, when the matrix does not contract (the wrong sign:
+    it diverges, and after 12 vjps the columns are built) or is missing (NaN, before
+    Newton built one), or with derivative_solve "exact"; w = 0, the zeros and no vjp for
+    b = 0; batched, each member as alone; in float32, refined to 8 epsilon."""
     from jflex.solvers import generalized_alpha as ga
 
     rng = np.random.default_rng(3)
@@ -282,43 +286,50 @@ def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one
     J = jnp.asarray(np.eye(N) * 4.0 + rng.normal(size=(N, N)))
     b = jnp.asarray(rng.normal(size=N))
     exact = np.linalg.solve(np.asarray(J).T, np.asarray(b))
-    JT = lambda v: J.T @ v  # noqa: E731
+    vjp = lambda v: (J.T @ v, 2.0 * v)  # noqa: E731
+    zeros = jnp.zeros(N)
     stale = jnp.linalg.inv(J + 0.02 * jnp.asarray(rng.normal(size=(N, N))))
     tight = GA(newton_rtol=1e-10)
     cases = {  # (Jinv, method, vjps, tolerance on w)
-        "stale": (stale, tight, None, 1e-10),
-        "contraction 0.05": (0.95 * jnp.linalg.inv(J), tight, 7, 1e-10),
-        "contraction 0.05, default tolerance": (0.95 * jnp.linalg.inv(J), GA(), 6, 1e-8),
-        "wrong sign": (-stale, tight, ga._REFINE_MAX_STEPS + N, 1e-10),
-        "missing": (stale * jnp.nan, tight, N, 1e-10),
-        "exact": (stale, GA(derivative_solve="exact"), N, 1e-10),
+        "stale": (stale, tight, None, 2e-8),
+        "contraction 0.05": (0.95 * jnp.linalg.inv(J), tight, 7, 1e-9),
+        "contraction 0.05, rtol 1e-10": (0.95 * jnp.linalg.inv(J), GA(newton_rtol=1e-12), 8, 1e-10),
+        "contraction 0.05, default tolerance": (0.95 * jnp.linalg.inv(J), GA(), 5, 4e-7),
+        "wrong sign": (-stale, tight, ga._REFINE_MAX_STEPS + N + 1, 1e-10),
+        "missing": (stale * jnp.nan, tight, N + 1, 1e-10),
+        "exact": (stale, GA(derivative_solve="exact"), N + 1, 1e-10),
     }
     for name, (Jinv, method, applications, rtol) in cases.items():
-        solve = jax.jit(lambda Ji, bb, m=method: ga._transposed_solve(JT, Ji, bb, m))
-        w, count = solve(Jinv, b)
+        solve = jax.jit(lambda Ji, bb, m=method: ga._transposed_solve(vjp, Ji, bb, m, zeros))
+        w, rest, count = solve(Jinv, b)
         err = np.max(np.abs(w - exact)) / np.max(np.abs(exact))
         assert err < rtol, (name, err)
+        np.testing.assert_array_equal(rest, 2.0 * w)
         if applications is None:
             assert 2 <= int(count) < N, (name, int(count))
         else:
             assert int(count) == applications, (name, int(count))
-        w0, count0 = solve(Jinv, jnp.zeros(N))
-        assert int(count0) == 0 and not np.any(w0), name
+        w0, rest0, count0 = solve(Jinv, jnp.zeros(N))
+        assert int(count0) == 0 and not np.any(w0) and not np.any(rest0), name
     # batched: a member that refines, one whose matrix is missing (the exact loop then runs
     # for the whole batch) and one with b = 0, each as its unbatched solve
     members = (stale, stale * jnp.nan, stale)
     rhs = jnp.stack([b, b, jnp.zeros(N)])
-    batched = jax.jit(jax.vmap(lambda Ji, bb: ga._transposed_solve(JT, Ji, bb, tight)))
-    wb, cb = batched(jnp.stack(members), rhs)
+    batched = jax.jit(jax.vmap(lambda Ji, bb: ga._transposed_solve(vjp, Ji, bb, tight, zeros)))
+    wb, rb, cb = batched(jnp.stack(members), rhs)
     for k in range(3):
-        w1, c1 = ga._transposed_solve(JT, members[k], rhs[k], tight)
+        w1, r1, c1 = ga._transposed_solve(vjp, members[k], rhs[k], tight, zeros)
         np.testing.assert_allclose(wb[k], w1, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(rb[k], r1, rtol=1e-12, atol=1e-15)
         assert int(cb[k]) == int(c1), k
-    # float32: refined to 8 epsilon (the tolerances above are below its round-off), not
-    # run to the fallback
+    # float32: refined to 8 epsilon (1e-6 is ~8 of its epsilon), not run to the fallback
     J32 = J.astype(jnp.float32)
-    w32, c32 = ga._transposed_solve(
-        lambda v: J32.T @ v, stale.astype(jnp.float32), b.astype(jnp.float32), GA()
+    w32, _, c32 = ga._transposed_solve(
+        lambda v: (J32.T @ v, v),
+        stale.astype(jnp.float32),
+        b.astype(jnp.float32),
+        GA(),
+        jnp.zeros(N, jnp.float32),
     )
     assert w32.dtype == jnp.float32 and int(c32) < ga._REFINE_MAX_STEPS, int(c32)
     assert np.max(np.abs(w32 - exact)) / np.max(np.abs(exact)) < 1e-5
@@ -328,10 +339,12 @@ def test_refined_derivative_solves_agree_with_the_exact_jacobian():
     """jax.grad (checkpointed loop) of the tip deflection of the flexible spin-up beam
     (2 elements, 150 steps) with respect to E, rho and the final hub rate, with the
     transposed solves refined from Newton's matrix (the default) and with the exact
-    transposed Jacobian (built from N vjps), against jax.jacfwd (plain loop, exact Jacobian); and vmapped over two
-    parameter sets (batched refinement) against the unbatched gradients. All agree to 1e-9
-    relative (the refinement stops at newton_rtol, 1e-8, a step: measured 1.8e-12 refined,
-    1.5e-15 exact, 1.3e-14 batched)."""
+    transposed Jacobian (built from N vjps), against jax.jacfwd (plain loop, exact
+    Jacobian); and vmapped over two parameter sets (batched refinement) against the
+    unbatched gradients. The refinement verifies each step's w to 1e-6 |w| (100
+    newton_rtol), and the gradient's error stays below half that, 5e-7 relative (measured
+    4.5e-8 refined); the exact and batched ones agree to 1e-12 (measured 5.2e-15,
+    2.3e-14)."""
     model = jflex.examples.spin_up_beam(n_elements=2)
     sec = lambda m: m.bodies[1].beam.sections[0]
 
@@ -352,7 +365,7 @@ def test_refined_derivative_solves_agree_with_the_exact_jacobian():
     # batched: each member as the unbatched refined gradient at its parameters
     got["vmap"] = (jax.vmap(grad["refined"])(p2), jnp.stack([grad["refined"](x) for x in p2]))
     errs = {k: float(jnp.max(jnp.abs(a - b)) / jnp.max(jnp.abs(b))) for k, (a, b) in got.items()}
-    assert max(errs.values()) < 1e-9, errs
+    assert errs["refined"] < 5e-7 and errs["exact"] < 1e-12 and errs["vmap"] < 1e-12, errs
 
 
 @pytest.mark.parametrize(
