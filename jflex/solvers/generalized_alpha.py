@@ -383,16 +383,15 @@ def _newton(x0, J0inv, p, method, active=True, coloring=None, batched=False, sta
 # mode (the checkpointed loop) as a custom VJP, p_bar = -(dF/dp)^T J^-T x_bar. The
 # transposed solve refines Newton's iteration matrix Jinv (a few matrix-vector products
 # and residual vjps a step) instead of building the exact Jacobian (N vjps a step), until
-# a correction is below 100 newton_rtol (within 1e-8 and 1e-6); its last vjp, the whole
+# a correction is below 100 newton_rtol (within 1e-10 and 1e-6); its last vjp, the whole
 # one, gives the parameters' cotangents at the iterate that correction verifies: the
 # exact Jacobian's gradient to 7e-9 relative on the spin-up at the default, in 2.4 vjps
-# a step. The backward step compiles the residual's
-# transpose four times (the x part of the first correction, the whole one in the
-# refinement's loop, and in the exact fallback, which runs only where some member of a
-# batch needs it, the columns' x part and the whole one at the solution; twice with
-# derivative_solve "exact", which has no refinement) and no jvp of it; the residual is
-# traced once, under eqx.filter_jit, and every
-# transformation reuses that trace (figures: benchmarks/bench_first_gradient.py).
+# a step. The backward step compiles the residual's transpose three times (the x part in
+# the corrections' loop and in the exact fallback's columns, which run only where some
+# member of a batch needs them, and the whole vjp in the verifying loop; twice with
+# derivative_solve "exact", which has no corrections) and no jvp of it; the residual is
+# traced once, under eqx.filter_jit, and every transformation reuses that trace (figures:
+# benchmarks/bench_first_gradient.py).
 # Because the root enters as a value, the backward pass never repeats Newton (see
 # `integrate`: each step's root is solved one loop iteration ahead).
 
@@ -494,20 +493,23 @@ def _transposed_solve(vjp, Jinv, b, method: GeneralizedAlpha, zeros):
     1e-6 (about newton_rtol). Capped at 1e-6, so that a loose newton_rtol does not loosen
     the transposed solve with it: Newton's root is far more accurate than its tolerance.
 
-    If the refinement does not stop within `_REFINE_MAX_STEPS` vjps, or Jinv is missing
-    (NaN), or `method.derivative_solve` is "exact", J^T is built column by column (J^T
-    e_k, N vjps of the x part) and solved, and one whole vjp at that w gives `rest`, in a
-    loop of its own that runs only where it is needed (under jax.vmap, for every member
-    once one needs it): the refinement's loops carry w, `rest` and their scalars, not the
-    N x N matrix. b = 0 gives w = 0 and `zeros` without a vjp (a masked step, whose point
-    may be anything)."""
+    If the first loop does not stop within `_REFINE_MAX_STEPS` corrections, or Jinv is
+    missing (NaN), or `method.derivative_solve` is "exact", J^T is built column by column
+    (J^T e_k, N vjps of the x part) and solved, in a loop of its own that runs only where
+    it is needed (under jax.vmap, for every member once one needs it), and the second
+    loop verifies that w with the exact inverse in place of Jinv (one whole vjp). So the
+    compiled backward step holds the x part twice and the whole vjp once, and the loops
+    carry w, `rest` and their scalars, not an N x N matrix. Where the second loop does
+    not stop within `_REFINE_MAX_STEPS` vjps (a matrix that contracts too slowly: Newton
+    refreshes such a one), `rest` is NaN, not an unverified value. b = 0 gives w = 0 and
+    `zeros` without a vjp (a masked step, whose point may be anything)."""
     zero = ~jnp.any(b != 0)
+    tol = jnp.clip(_REFINE_NEWTON_FACTOR * method.newton_rtol, _REFINE_RTOL, _REFINE_RTOL_MAX)
+    tol = jnp.maximum(tol, 8.0 * jnp.finfo(b.dtype).eps).astype(b.dtype)
     if method.derivative_solve == "exact":
-        w, rest, count, build = jnp.zeros_like(b), zeros, jnp.asarray(0), ~zero
+        w, count, build = jnp.zeros_like(b), jnp.asarray(0), ~zero
     else:
-        tol = jnp.clip(_REFINE_NEWTON_FACTOR * method.newton_rtol, _REFINE_RTOL, _REFINE_RTOL_MAX)
-        tol = jnp.maximum(tol, 8.0 * jnp.finfo(b.dtype).eps).astype(b.dtype)
-        w, rest, count, build = _refined(vjp, Jinv, b, zero, tol, zeros)
+        w, count, build = _corrected(vjp, Jinv, b, zero, tol)
     N = b.shape[0]
 
     def exact(_):
@@ -515,59 +517,74 @@ def _transposed_solve(vjp, Jinv, b, method: GeneralizedAlpha, zeros):
             return A.at[:, k].set(vjp((jnp.arange(N) == k).astype(b.dtype))[0])
 
         A = jax.lax.fori_loop(0, N, column, jnp.zeros((N, N), b.dtype))
-        w = jnp.linalg.solve(A, b)
-        return w, vjp(w)[1]
+        # J^-1 = (A^-1)^T in Jinv's place (its products are v @ Jinv = Jinv^T v): the
+        # second loop verifies this w in one vjp
+        J_inv = jnp.linalg.inv(A).T
+        return b @ J_inv, J_inv
 
     # a loop of at most one pass, not a lax.cond: under jax.vmap a cond would build every
     # member's matrix at every step
-    w, rest = newton._at_most_once(build, exact, (w, rest))
-    return w, rest, count + jnp.where(build, N + 1, 0)
+    w, P = newton._at_most_once(build, exact, (w, Jinv))
+    w, rest, verified, failed = _verified(vjp, P, b, w, zero, tol, zeros)
+    # a w that did not verify gives NaN cotangents (one scalar; the products fuse)
+    scale = jnp.where(failed, jnp.nan, 1.0).astype(b.dtype)
+    rest = jax.tree.map(lambda g: g * scale, rest)
+    return jnp.where(zero, 0.0, w), rest, count + jnp.where(build, N, 0) + verified
 
 
-def _refined(vjp, Jinv, b, zero, rtol, zeros):
-    """(w, rest, vjps, failed) of :func:`_transposed_solve`'s refinement from w = Jinv^T b:
-    `failed` where Jinv is missing (NaN: the start w = Jinv^T b is then replaced), or the
-    refinement did not converge (a non-finite iterate, or `_REFINE_MAX_STEPS` vjps without
-    the stop); none, and no vjp, for b = 0. The loops' scalars travel packed
-    (:mod:`._packed`), and one reduction gives the correction's size and the iterate's (a
-    NaN or infinite iterate makes the correction's size so)."""
+def _sizes(corr, w):
+    """(max |corr|, max |w|, whether the correction is finite) by one reduction (a NaN or
+    infinite iterate makes the correction's size so)."""
+    size_corr, size = jnp.max(jnp.abs(jnp.stack([corr, w])), axis=1)
+    return size_corr, size, jnp.isfinite(size_corr)
+
+
+def _corrected(vjp, Jinv, b, zero, rtol):
+    """(w, vjps, failed) of :func:`_transposed_solve`'s first loop, from w = Jinv^T b:
+    `failed` where Jinv is missing (NaN), or the corrections did not converge (a
+    non-finite iterate, or `_REFINE_MAX_STEPS` of them without the stop); none, and no
+    vjp, for b = 0. Its scalars travel packed (:mod:`._packed`)."""
     usable = jnp.all(jnp.isfinite(Jinv))
 
-    def sizes(corr, w):
-        size_corr, size = jnp.max(jnp.abs(jnp.stack([corr, w])), axis=1)
-        return size_corr, size, jnp.isfinite(size_corr)
-
-    def x_part(c):  # a correction by the x part alone, and the next one's expected size
+    def body(c):  # a correction by the x part alone, and the next one's expected size
         w = c["w"] + (b - vjp(c["w"])[0]) @ Jinv
-        corr, size, finite = sizes(w - c["w"], w)
+        corr, size, finite = _sizes(w - c["w"], w)
         rate = jnp.where(jnp.isfinite(c["prev"]), corr / c["prev"], _REFINE_PRIOR_RATE)
         expected = corr * rate / jnp.where(rate < 0.5, 1.0 - rate, 1.0)
         enough = (corr <= rtol * size) | ((rate < 0.5) & (expected <= rtol * size))
         stop = enough & finite
         failed = ~stop & (~finite | (c["k"] + 1 >= _REFINE_MAX_STEPS))
-        return dict(c, w=w, k=c["k"] + 1, prev=corr, go=~stop & ~failed, failed=failed)
+        return dict(w=w, k=c["k"] + 1, prev=corr, go=~stop & ~failed, failed=failed)
 
-    def whole(c):  # the whole vjp: its x part verifies w, or corrects it
-        JT_w, rest = vjp(c["w"])
-        corr = (b - JT_w) @ Jinv
-        size_corr, size, finite = sizes(corr, c["w"])
-        done = (size_corr <= rtol * size) & finite
-        failed = ~done & (~finite | (c["k"] + 1 >= _REFINE_MAX_STEPS))
-        w = jnp.where(done, c["w"], c["w"] + corr)  # the verified iterate, whose rest it is
-        return dict(c, w=w, rest=rest, k=c["k"] + 1, go=~done & ~failed, failed=failed)
-
-    go = usable & ~zero
-    carry = dict(
+    carry0 = dict(
         w=b @ Jinv,
         k=jnp.asarray(0),
         prev=jnp.asarray(jnp.inf, b.dtype),
-        go=go,
+        go=usable & ~zero,
         failed=~usable & ~zero,
     )
-    carry = _packed.while_loop(lambda c: c["go"], x_part, carry)
-    carry = dict(carry, rest=zeros, go=go & ~carry["failed"])
-    out = _packed.while_loop(lambda c: c["go"], whole, carry)
-    return jnp.where(zero, 0.0, out["w"]), out["rest"], out["k"], out["failed"]
+    out = _packed.while_loop(lambda c: c["go"], body, carry0)
+    return out["w"], out["k"], out["failed"]
+
+
+def _verified(vjp, P, b, w, zero, rtol, zeros):
+    """(w, rest, vjps, failed) of :func:`_transposed_solve`'s second loop, from w: whole
+    vjps, each verifying its w by its x part's correction P^T (b - J^T w) (below rtol |w|:
+    stop, with that vjp's rest) or correcting it; `failed` after `_REFINE_MAX_STEPS`
+    without the stop, or at a non-finite correction. None, and no vjp, for b = 0."""
+
+    def body(c):
+        JT_w, rest = vjp(c["w"])
+        corr = (b - JT_w) @ P
+        size_corr, size, finite = _sizes(corr, c["w"])
+        done = (size_corr <= rtol * size) & finite
+        failed = ~done & (~finite | (c["k"] + 1 >= _REFINE_MAX_STEPS))
+        w = jnp.where(done, c["w"], c["w"] + corr)  # the verified iterate, whose rest it is
+        return dict(w=w, rest=rest, k=c["k"] + 1, go=~done & ~failed, failed=failed)
+
+    carry0 = dict(w=w, rest=zeros, k=jnp.asarray(0), go=~zero, failed=jnp.asarray(False))
+    out = _packed.while_loop(lambda c: c["go"], body, carry0)
+    return out["w"], out["rest"], out["k"], out["failed"]
 
 
 @eqx.filter_jit

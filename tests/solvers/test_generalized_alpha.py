@@ -265,7 +265,7 @@ def test_the_rate_from_the_step_before_saves_evaluations_within_tolerance():
         GA(newton_rate_steps=-1)
 
 
-def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one():
+def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one(monkeypatch):
     """The reverse-mode solve J^T w = b from Newton's stale iteration matrix, with the rest
     of the vjp (here 2 w) at the w it returns: refined until a correction is below rtol |w|
     (100 newton_rtol kept within 1e-10 and 1e-6) when the matrix contracts, in fewer vjps
@@ -278,7 +278,9 @@ def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one
     solved, and one whole vjp at its w, when the matrix does not contract (the wrong sign:
     it diverges, and after 12 vjps the columns are built) or is missing (NaN, before
     Newton built one), or with derivative_solve "exact"; w = 0, the zeros and no vjp for
-    b = 0; batched, each member as alone; in float32, refined to 8 epsilon."""
+    b = 0; batched, each member as alone; in float32, refined to 8 epsilon. A w that the
+    whole vjps cannot verify (as if the first loop had stopped on a matrix of the wrong
+    sign) gives NaN cotangents after 12 of them, not unverified ones."""
     from jflex.solvers import generalized_alpha as ga
 
     rng = np.random.default_rng(3)
@@ -333,6 +335,12 @@ def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one
     )
     assert w32.dtype == jnp.float32 and int(c32) < ga._REFINE_MAX_STEPS, int(c32)
     assert np.max(np.abs(w32 - exact)) / np.max(np.abs(exact)) < 1e-5
+    # unverifiable: the first loop "stops" after one correction on the wrong-sign matrix
+    monkeypatch.setattr(
+        ga, "_corrected", lambda vjp, Jinv, b, zero, rtol: (b @ Jinv, 1, jnp.asarray(False))
+    )
+    _, rest_bad, count_bad = ga._transposed_solve(vjp, -stale, b, tight, zeros)
+    assert np.all(np.isnan(rest_bad)) and int(count_bad) == 1 + ga._REFINE_MAX_STEPS
 
 
 def test_refined_derivative_solves_agree_with_the_exact_jacobian():
