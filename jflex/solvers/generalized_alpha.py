@@ -494,15 +494,15 @@ def _transposed_solve(vjp, Jinv, b, method: GeneralizedAlpha, zeros):
     the transposed solve with it: Newton's root is far more accurate than its tolerance.
 
     If the first loop does not stop within `_REFINE_MAX_STEPS` corrections, or Jinv is
-    missing (NaN), or `method.derivative_solve` is "exact", J^T is built column by column
-    (J^T e_k, N vjps of the x part) and solved, in a loop of its own that runs only where
-    it is needed (under jax.vmap, for every member once one needs it), and the second
-    loop verifies that w with the exact inverse in place of Jinv (one whole vjp). So the
-    compiled backward step holds the x part twice and the whole vjp once, and the loops
-    carry w, `rest` and their scalars, not an N x N matrix. Where the second loop does
-    not stop within `_REFINE_MAX_STEPS` vjps (a matrix that contracts too slowly: Newton
-    refreshes such a one), `rest` is NaN, not an unverified value. b = 0 gives w = 0 and
-    `zeros` without a vjp (a masked step, whose point may be anything)."""
+    missing (NaN), or `method.derivative_solve` is "exact", or the second loop reaches
+    `_REFINE_MAX_STEPS` vjps in all without verifying (a matrix that stops contracting,
+    e.g. at a round-off floor above rtol), J^T is built column by column (J^T e_k, N vjps
+    of the x part) and solved, and the second loop's next vjp is taken at that w, trusted
+    without a check. The build is a loop of at most one pass inside the second loop's
+    body, which runs only where it is needed (under jax.vmap, for every member once one
+    needs it): the compiled backward step holds the x part twice and the whole vjp once,
+    and the loops carry w, `rest` and their scalars, not an N x N matrix. b = 0 gives
+    w = 0 and `zeros` without a vjp (a masked step, whose point may be anything)."""
     zero = ~jnp.any(b != 0)
     tol = jnp.clip(_REFINE_NEWTON_FACTOR * method.newton_rtol, _REFINE_RTOL, _REFINE_RTOL_MAX)
     tol = jnp.maximum(tol, 8.0 * jnp.finfo(b.dtype).eps).astype(b.dtype)
@@ -510,26 +510,8 @@ def _transposed_solve(vjp, Jinv, b, method: GeneralizedAlpha, zeros):
         w, count, build = jnp.zeros_like(b), jnp.asarray(0), ~zero
     else:
         w, count, build = _corrected(vjp, Jinv, b, zero, tol)
-    N = b.shape[0]
-
-    def exact(_):
-        def column(k, A):
-            return A.at[:, k].set(vjp((jnp.arange(N) == k).astype(b.dtype))[0])
-
-        A = jax.lax.fori_loop(0, N, column, jnp.zeros((N, N), b.dtype))
-        # J^-1 = (A^-1)^T in Jinv's place (its products are v @ Jinv = Jinv^T v): the
-        # second loop verifies this w in one vjp
-        J_inv = jnp.linalg.inv(A).T
-        return b @ J_inv, J_inv
-
-    # a loop of at most one pass, not a lax.cond: under jax.vmap a cond would build every
-    # member's matrix at every step
-    w, P = newton._at_most_once(build, exact, (w, Jinv))
-    w, rest, verified, failed = _verified(vjp, P, b, w, zero, tol, zeros)
-    # a w that did not verify gives NaN cotangents (one scalar; the products fuse)
-    scale = jnp.where(failed, jnp.nan, 1.0).astype(b.dtype)
-    rest = jax.tree.map(lambda g: g * scale, rest)
-    return jnp.where(zero, 0.0, w), rest, count + jnp.where(build, N, 0) + verified
+    w, rest, count = _verified(vjp, Jinv, b, w, zero, tol, zeros, count, build)
+    return jnp.where(zero, 0.0, w), rest, count
 
 
 def _sizes(corr, w):
@@ -567,24 +549,37 @@ def _corrected(vjp, Jinv, b, zero, rtol):
     return out["w"], out["k"], out["failed"]
 
 
-def _verified(vjp, P, b, w, zero, rtol, zeros):
-    """(w, rest, vjps, failed) of :func:`_transposed_solve`'s second loop, from w: whole
-    vjps, each verifying its w by its x part's correction P^T (b - J^T w) (below rtol |w|:
-    stop, with that vjp's rest) or correcting it; `failed` after `_REFINE_MAX_STEPS`
-    without the stop, or at a non-finite correction. None, and no vjp, for b = 0."""
+def _verified(vjp, Jinv, b, w, zero, rtol, zeros, count, build):
+    """(w, rest, vjps) of :func:`_transposed_solve`'s second loop, from w after `count`
+    vjps: whole vjps, each verifying its w by its x part's correction Jinv^T (b - J^T w)
+    (below rtol |w|: stop, with that vjp's rest) or correcting it. Where `build`, or once
+    `_REFINE_MAX_STEPS` vjps went by without the stop (or at a non-finite correction), the
+    next pass first solves with the exact J^T (N vjps of the x part) and takes its vjp at
+    that w without a check. None, and no vjp, for b = 0."""
+    N = b.shape[0]
+
+    def exact(w):
+        def column(k, A):
+            return A.at[:, k].set(vjp((jnp.arange(N) == k).astype(b.dtype))[0])
+
+        return jnp.linalg.solve(jax.lax.fori_loop(0, N, column, jnp.zeros((N, N), b.dtype)), b)
 
     def body(c):
-        JT_w, rest = vjp(c["w"])
-        corr = (b - JT_w) @ P
-        size_corr, size, finite = _sizes(corr, c["w"])
-        done = (size_corr <= rtol * size) & finite
-        failed = ~done & (~finite | (c["k"] + 1 >= _REFINE_MAX_STEPS))
-        w = jnp.where(done, c["w"], c["w"] + corr)  # the verified iterate, whose rest it is
-        return dict(w=w, rest=rest, k=c["k"] + 1, go=~done & ~failed, failed=failed)
+        # a loop of at most one pass, not a lax.cond: under jax.vmap a cond would build
+        # every member's matrix at every pass
+        w = newton._at_most_once(c["build"], exact, c["w"])
+        JT_w, rest = vjp(w)
+        corr = jnp.where(c["build"], 0.0, (b - JT_w) @ Jinv)
+        size_corr, size, finite = _sizes(corr, w)
+        done = ((size_corr <= rtol * size) & finite) | c["build"]
+        retry = ~done & (~finite | (c["k"] + 1 >= _REFINE_MAX_STEPS))
+        k = c["k"] + 1 + jnp.where(c["build"], N, 0)
+        w = jnp.where(done, w, w + corr)  # the verified iterate, whose rest it is
+        return dict(w=w, rest=rest, k=k, build=retry, go=~done)
 
-    carry0 = dict(w=w, rest=zeros, k=jnp.asarray(0), go=~zero, failed=jnp.asarray(False))
+    carry0 = dict(w=w, rest=zeros, k=count, build=build, go=~zero)
     out = _packed.while_loop(lambda c: c["go"], body, carry0)
-    return out["w"], out["rest"], out["k"], out["failed"]
+    return out["w"], out["rest"], out["k"]
 
 
 @eqx.filter_jit

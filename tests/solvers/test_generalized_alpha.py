@@ -280,7 +280,7 @@ def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one
     Newton built one), or with derivative_solve "exact"; w = 0, the zeros and no vjp for
     b = 0; batched, each member as alone; in float32, refined to 8 epsilon. A w that the
     whole vjps cannot verify (as if the first loop had stopped on a matrix of the wrong
-    sign) gives NaN cotangents after 12 of them, not unverified ones."""
+    sign) is solved exactly once 12 vjps went by, and its rest taken there."""
     from jflex.solvers import generalized_alpha as ga
 
     rng = np.random.default_rng(3)
@@ -339,8 +339,10 @@ def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one
     monkeypatch.setattr(
         ga, "_corrected", lambda vjp, Jinv, b, zero, rtol: (b @ Jinv, 1, jnp.asarray(False))
     )
-    _, rest_bad, count_bad = ga._transposed_solve(vjp, -stale, b, tight, zeros)
-    assert np.all(np.isnan(rest_bad)) and int(count_bad) == 1 + ga._REFINE_MAX_STEPS
+    w_bad, rest_bad, count_bad = ga._transposed_solve(vjp, -stale, b, tight, zeros)
+    np.testing.assert_allclose(w_bad, exact, rtol=1e-10)
+    np.testing.assert_array_equal(rest_bad, 2.0 * w_bad)
+    assert int(count_bad) == ga._REFINE_MAX_STEPS + N + 1, int(count_bad)
 
 
 def test_refined_derivative_solves_agree_with_the_exact_jacobian():
