@@ -85,7 +85,7 @@ class GeneralizedAlpha(AbstractIntegrator):
     - `newton_rtol`, `newton_atol`, `newton_max_steps`: Newton stops when its correction
       of (q_ddot, lambda) is below `newton_atol + newton_rtol |x|` (the residual itself has
       an h-dependent round-off floor through the 1/(beta h^2) scaling, so it is not tested).
-      Reverse mode refines its transposed solves to 100 `newton_rtol`, kept within 1e-8
+      Reverse mode refines its transposed solves to 100 `newton_rtol`, kept within 1e-10
       and 1e-6, which gives the gradient to about `newton_rtol` (`_transposed_solve`).
     - `newton_max_age`: Newton's iteration matrix is rebuilt after at most this many steps
       (as CVODE rebuilds its Jacobian after 50), besides whenever it contracts slowly.
@@ -111,7 +111,7 @@ class GeneralizedAlpha(AbstractIntegrator):
       two steps (True) or from the last step's.
     - `derivative_solve`: how reverse mode solves with the transposed Jacobian at each
       step's root: "refined" (default: Newton's iteration matrix refined by a few residual
-      vjps to 100 `newton_rtol`, kept within 1e-8 and 1e-6) or "exact" (the exact
+      vjps to 100 `newton_rtol`, kept within 1e-10 and 1e-6) or "exact" (the exact
       transposed Jacobian, built from N residual vjps a step).
       Forward mode always uses the exact one.
     - `checkpoints`: reverse mode: how many step states the checkpointed loop keeps (more
