@@ -383,7 +383,7 @@ def _newton(x0, J0inv, p, method, active=True, coloring=None, batched=False, sta
 # mode (the checkpointed loop) as a custom VJP, p_bar = -(dF/dp)^T J^-T x_bar. The
 # transposed solve refines Newton's iteration matrix Jinv (a few matrix-vector products
 # and residual vjps a step) instead of building the exact Jacobian (N vjps a step), until
-# a correction is below 100 newton_rtol (within 1e-10 and 1e-6); its last vjp, the whole
+# a correction is below 100 newton_rtol |w| (within 1e-10 and 1e-6); its last vjp, the whole
 # one, gives the parameters' cotangents at the iterate that correction verifies: the
 # exact Jacobian's gradient to 7e-9 relative on the spin-up at the default, in 2.4 vjps
 # a step. The backward step compiles the residual's transpose three times (the x part in
@@ -452,8 +452,9 @@ def _implicit(x, Jinv, p, method, mode):
 # the solves of the derivatives: refined until a correction is below rtol |w| (max
 # norms), rtol = _REFINE_NEWTON_FACTOR newton_rtol kept within _REFINE_RTOL and
 # _REFINE_RTOL_MAX (and at least 8 epsilon of the dtype); the corrections by the x part
-# alone stop where the next one is expected below that, the first one by the prior rate
-# _REFINE_PRIOR_RATE; the exact matrix after _REFINE_MAX_STEPS vjps without the stop
+# alone stop where the error they leave is estimated below that (by the rate of the last
+# two, the first by the prior rate _REFINE_PRIOR_RATE); the exact matrix after
+# _REFINE_MAX_STEPS vjps without the stop (13 where the corrections took all 12)
 _REFINE_NEWTON_FACTOR = 100.0
 _REFINE_RTOL = 1e-10
 _REFINE_RTOL_MAX = 1e-6
@@ -474,9 +475,10 @@ def _transposed_solve(vjp, Jinv, b, method: GeneralizedAlpha, zeros):
     transposed), which Newton keeps below 0.25 by refreshing the matrix where two
     corrections measure more (at least every `newton_rate_steps` + 1 steps) and after
     `newton_max_age` steps: a few vjps instead of the N x N matrix. It runs in two loops.
-    The first corrects w = P b by the x part of the vjp alone, until the next correction
-    is expected below rtol |w| (the last correction times the rate of the last two, or
-    `_REFINE_PRIOR_RATE` after one). The second applies the whole vjp: its x part
+    The first corrects w = P b by the x part of the vjp alone, until the correction, or
+    the error it leaves (the correction times r / (1 - r), r the rate of the last two
+    corrections, or `_REFINE_PRIOR_RATE` after one), is below rtol |w|: the same stop as
+    before the whole vjps came last. The second applies the whole vjp: its x part
     corrects w, and where that correction is below rtol |w| the refinement stops at that
     w, with the `rest` of the same vjp; otherwise it corrects w and goes on. So the
     parameters' cotangents take no vjp of their own, and w is verified: its error is its
@@ -495,7 +497,8 @@ def _transposed_solve(vjp, Jinv, b, method: GeneralizedAlpha, zeros):
 
     If the first loop does not stop within `_REFINE_MAX_STEPS` corrections, or Jinv is
     missing (NaN), or `method.derivative_solve` is "exact", or the second loop reaches
-    `_REFINE_MAX_STEPS` vjps in all without verifying (a matrix that stops contracting,
+    `_REFINE_MAX_STEPS` vjps in all without verifying (13 where the first loop stopped at
+    its 12th correction: 12 + N + 2 vjps at most; a matrix that stops contracting,
     e.g. at a round-off floor above rtol), J^T is built column by column (J^T e_k, N vjps
     of the x part) and solved, and the second loop's next vjp is taken at that w, trusted
     without a check. The build is a loop of at most one pass inside the second loop's

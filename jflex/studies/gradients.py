@@ -5,9 +5,10 @@ Derivatives: one `mode` (:func:`jflex.simulate`'s), carried out by each integrat
 
 - ``mode="reverse"`` (default; for :func:`jax.grad`, :func:`jax.jacrev`, least squares
   with many residuals): the solver's own steps are differentiated ("discretise then
-  optimise": the gradient of exactly the numbers the forward run computed: to round-off
-  through diffrax, to about Newton's tolerance through generalized-alpha, whose transposed
-  solves are refined from Newton's matrix).
+  optimise": the gradient of the numbers the forward run computed, to round-off through
+  diffrax and to about Newton's tolerance through generalized-alpha, whose transposed
+  solves are refined from Newton's matrix (to round-off with its
+  ``derivative_solve="exact"``)).
   diffrax's :class:`diffrax.RecursiveCheckpointAdjoint` and generalized-alpha's
   checkpointed loop store `checkpoints` copies of the solver state (default
   ``O(sqrt(2 max_steps))``, about 450 for the default 100 000 steps, or, generalized-alpha,

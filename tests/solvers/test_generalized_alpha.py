@@ -155,8 +155,8 @@ def test_gradient_through_generalized_alpha_matches_finite_differences(model, y0
 
 def test_adaptive_step_gradients_are_those_of_the_steps_taken():
     """With adaptive steps, jax.grad (checkpointed loop) of a spin-up's tip equals
-    jax.jacfwd (plain loop) to the accuracy of its transposed solves (1e-9 allowed,
-    measured 8e-13: the adaptive steps keep Newton's matrix fresh), and is finite: the
+    jax.jacfwd (plain loop) to 1e-9 (measured 8e-13, far below the 1e-6 |w| its transposed
+    solves verify: the adaptive steps keep Newton's matrix fresh), and is finite: the
     step control is not
     differentiated (its error norm's sqrt at zero, in the h = 0 solve, made the reverse
     gradient NaN). Central differences also move the adaptive grid with the parameter,
@@ -271,8 +271,9 @@ def test_transposed_solve_refines_a_stale_matrix_and_falls_back_to_the_exact_one
     (100 newton_rtol kept within 1e-10 and 1e-6) when the matrix contracts, in fewer vjps
     than the exact matrix's N. With Jinv = 0.95 J^-1 the error contracts by exactly 0.05 a
     refinement, from 0.05 |w|: after k corrections it is 0.05^(k+1) |w|, and the next
-    correction 0.95 times that. The corrections by the x part stop where the next one is
-    expected below rtol |w|, and a whole vjp verifies that w: at rtol 1e-8 (newton_rtol
+    correction 0.95 times that. The corrections by the x part stop where the error they
+    leave, estimated from their rate, is below rtol |w|, and a whole vjp verifies that w:
+    at rtol 1e-8 (newton_rtol
     1e-10) after 6 corrections (error 7.8e-10 |w|, its correction 7.4e-10 |w|), 7 vjps;
     at 1e-10, 8; at the default 1e-6, 5 (error 3.1e-7 |w|). J^T built from N vjps and
     solved, and one whole vjp at its w, when the matrix does not contract (the wrong sign:
@@ -352,7 +353,7 @@ def test_refined_derivative_solves_agree_with_the_exact_jacobian():
     transposed Jacobian (built from N vjps), against jax.jacfwd (plain loop, exact
     Jacobian); and vmapped over two parameter sets (batched refinement) against the
     unbatched gradients. The refinement verifies each step's w to 1e-6 |w| (100
-    newton_rtol), and the gradient's error stays below half that, 5e-7 relative (measured
+    newton_rtol), and the test allows half that in the gradient, 5e-7 relative (measured
     4.5e-8 refined); the exact and batched ones agree to 1e-12 (measured 5.2e-15,
     2.3e-14)."""
     model = jflex.examples.spin_up_beam(n_elements=2)

@@ -116,8 +116,8 @@ SOLVERS_BY_MODE = {
 @pytest.mark.parametrize("name", list(SOLVERS_BY_MODE))
 def test_forward_and_reverse_mode_agree(name):
     """d(angle at t1)/d(initial angle, rate) by jax.jacfwd (mode "forward") and jax.grad
-    (mode "reverse"): both differentiate the same steps, so they agree to the accuracy of
-    the reverse mode's transposed solves (1e-9 allowed; generalized-alpha measured 7e-12)."""
+    (mode "reverse"): both differentiate the same steps, so they agree to 1e-9 (measured
+    7e-12 for generalized-alpha, far below the 1e-6 |w| its transposed solves verify)."""
     solver = SOLVERS_BY_MODE[name]
 
     def angle(y0, mode):
