@@ -531,12 +531,12 @@ def _corrected(vjp, Jinv, b, zero, rtol):
     vjp, for b = 0. Its scalars travel packed (:mod:`._packed`)."""
     usable = jnp.all(jnp.isfinite(Jinv))
 
-    def body(c):  # a correction by the x part alone, and the next one's expected size
+    def body(c):  # a correction by the x part alone, and the error it leaves, estimated
         w = c["w"] + (b - vjp(c["w"])[0]) @ Jinv
         corr, size, finite = _sizes(w - c["w"], w)
         rate = jnp.where(jnp.isfinite(c["prev"]), corr / c["prev"], _REFINE_PRIOR_RATE)
-        expected = corr * rate / jnp.where(rate < 0.5, 1.0 - rate, 1.0)
-        enough = (corr <= rtol * size) | ((rate < 0.5) & (expected <= rtol * size))
+        left = corr * rate / jnp.where(rate < 0.5, 1.0 - rate, 1.0)
+        enough = (corr <= rtol * size) | ((rate < 0.5) & (left <= rtol * size))
         stop = enough & finite
         failed = ~stop & (~finite | (c["k"] + 1 >= _REFINE_MAX_STEPS))
         return dict(w=w, k=c["k"] + 1, prev=corr, go=~stop & ~failed, failed=failed)
